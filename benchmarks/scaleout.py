@@ -70,7 +70,7 @@ def child_throughput(shape: tuple[int, int, int], quantities: list[str] | None, 
 
 def child_store(shape: tuple[int, int, int], path: str) -> None:
     import tetherjax as tj
-    from tetherjax._store import store_status
+    from tetherjax._sweep.store import store_status
 
     before = vm_mib("VmRSS")
     start = time.perf_counter()

@@ -1,4 +1,4 @@
-"""The exact stability boundary in any parameter (tetherjax._boundary, the
+"""The exact stability boundary in any parameter (tetherjax._boundary.search, the
 ``boundary`` command).
 
 Evidence, by tier:
@@ -26,8 +26,8 @@ from hypothesis import strategies as st
 
 import tetherjax as tj
 from tetherjax import BoundaryFlag
-from tetherjax._cli import main
-from tetherjax._params import PAPER
+from tetherjax._cli.main import main
+from tetherjax._model.params import PAPER
 
 OTHER = {name: [f for f in tj.FIELDS if f != name] for name in tj.FIELDS}
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from tetherjax._cli import main
+from tetherjax._cli.main import main
 
 
 def test_paper_prints_comparison_and_writes_png(tmp_path, capsys):

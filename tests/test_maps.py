@@ -6,7 +6,7 @@ import pytest
 from matplotlib import colors
 
 import tetherjax as tj
-from tetherjax._maps import (
+from tetherjax._output.maps import (
     APPROX_LABEL,
     EXACT_CONTOUR_LABEL,
     EXACT_LABEL,

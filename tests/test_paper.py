@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import tetherjax as tj
-from tetherjax._paper import (
+from tetherjax._paper.reproduction import (
     TABLE1_PRINTED,
     agrees_to_print,
     steady_state_rows,

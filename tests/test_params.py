@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import tetherjax as tj
-from tetherjax._params import PAPER
+from tetherjax._model.params import PAPER
 
 
 def test_paper_values_and_overrides():

@@ -17,11 +17,11 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-import tetherjax._store as store_module
-import tetherjax._sharding as sharding_module
-import tetherjax._sweep as sweep_module
-from tetherjax._cli import main
-from tetherjax._store import StoreMismatchError, block_shape, dry_run, store_status
+import tetherjax._sweep.store as store_module
+import tetherjax._sweep.sharding as sharding_module
+import tetherjax._sweep.engine as sweep_module
+from tetherjax._cli.main import main
+from tetherjax._sweep.store import StoreMismatchError, block_shape, dry_run, store_status
 
 # The small grid of test_sweep.py: every corner of the domain (no steady state, λ < 0,
 # both sides of λ*), λ in the middle of the dimensions.
@@ -30,7 +30,7 @@ EA = np.geomspace(0.3, 200.0, 13)
 RHO = np.geomspace(1e-11, 2e-8, 6)
 AXES = {"ea_m": EA, "lam": LAM, "rho_cds_m": RHO}
 QUICK = ["stable", "lambda_crit", "X"]  # no spectrum: fast to compile
-SMALL_TILES = "import tetherjax._sweep as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
+SMALL_TILES = "import tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
 ENV = dict(os.environ, TETHERJAX_CACHE_DIR="off", JAX_PLATFORMS="cpu")
 
 
@@ -82,7 +82,7 @@ def test_four_devices_give_the_single_device_result_bit_for_bit(tmp_path):
     code = SMALL_TILES + textwrap.dedent(
         f"""
         import jax, numpy as np, tetherjax as tj
-        from tetherjax._sharding import resolve_devices
+        from tetherjax._sweep.sharding import resolve_devices
         assert len(resolve_devices()) == 4, jax.devices()
         axes = {{"ea_m": np.geomspace(0.3, 200.0, 13),
                  "lam": np.concatenate([[-1e-5], np.geomspace(1e-7, 1e-3, 69)]),
@@ -290,13 +290,13 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_store(tmp_path):
     slow = textwrap.dedent(
         f"""
         import sys, time
-        import tetherjax._store as s
+        import tetherjax._sweep.store as s
         mark = s._mark_done
         def slow(*a):
             time.sleep(0.3)
             mark(*a)
         s._mark_done = slow
-        from tetherjax._cli import main
+        from tetherjax._cli.main import main
         sys.exit(main({args!r}))
         """
     )

@@ -19,8 +19,8 @@ import scipy.integrate
 import scipy.linalg
 
 import tetherjax as tj
-from tetherjax import _simulate as sim
-from tetherjax._cli import main
+from tetherjax._simulate import nonlinear as sim
+from tetherjax._cli.main import main
 
 NP = 2001  # output points of every run here (one compiled kernel per batch shape)
 ORBIT = 2 * math.pi / 1.18e-3  # s
@@ -361,7 +361,7 @@ def test_bad_scalar_input_gives_nan_and_flags():
 
 
 def test_amplitude_plot_shows_its_data():
-    from tetherjax._simulate_plots import plot_amplitude, plot_locus
+    from tetherjax._simulate.plots import plot_amplitude, plot_locus
 
     ts = np.linspace(0, 5e4, 101)
     pred = np.exp(4e-5 * ts)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import tetherjax as tj
-from tetherjax._spectrum import Polynomial, quartic_roots
+from tetherjax._spectrum.quartic import Polynomial, quartic_roots
 
 from .domain import note_groups, random_params
 
@@ -145,7 +145,7 @@ def test_fallback_restart_fixes_only_the_elements_that_need_it(monkeypatch):
     """Force the guard path: with a zero tolerance every element is restarted by the
     Aberth-Ehrlich iteration, in batches of an eighth, and must still agree with
     LAPACK and with the closed-form result."""
-    import tetherjax._spectrum as spectrum
+    import tetherjax._spectrum.quartic as spectrum
 
     p = note_groups(np.random.default_rng(6), 500)
     a = spectrum.dimensionless_polynomial(p)

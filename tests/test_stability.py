@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import tetherjax as tj
-from tetherjax._stability import lambda_form, stable_in_lambda
+from tetherjax._stability.routh_hurwitz import lambda_form, stable_in_lambda
 
 from .domain import note_groups, random_params
 

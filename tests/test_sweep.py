@@ -11,8 +11,8 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-import tetherjax._sweep as sweep_module
-from tetherjax._sweep import LAMBDA_FREE, QUANTITIES
+import tetherjax._sweep.engine as sweep_module
+from tetherjax._sweep.engine import LAMBDA_FREE, QUANTITIES
 
 # A small 3-D grid that reaches every corner: EA/m below 3 ω² l0 = 0.418 N/kg and
 # ρ_s C_D S/m above the |Z_s| < l_s limit (no steady state), a negative λ (invalid
@@ -160,7 +160,7 @@ def test_fixed_fields_and_defaults():
     # λ fixed: λ-free variables still have every dimension.
     assert ds.X.dims == ("ea_m",)
     assert ds.attrs["fixed_rho_cds_m"] == 4e-9 and ds.attrs["fixed_l0"] == 5e4
-    assert ds.attrs["fixed_radius"] == tj._params.PAPER["radius"]
+    assert ds.attrs["fixed_radius"] == tj._model.params.PAPER["radius"]
     assert "rho_cds_m = 4e-09 1/m" in ds.attrs["fixed_parameters"]
 
 

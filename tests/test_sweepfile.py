@@ -11,8 +11,8 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-from tetherjax._cli import main
-from tetherjax._sweepfile import (
+from tetherjax._cli.main import main
+from tetherjax._sweep.file import (
     SweepFileError,
     is_system_sweep,
     load_sweep_file,
@@ -205,9 +205,9 @@ def test_system_sweep_is_handed_over(tmp_path, monkeypatch):
         calls.append((path, data, out_dir, quiet))
         return dataset, out_dir / "phys.png"
 
-    fake = types.ModuleType("tetherjax._system_sweep")
+    fake = types.ModuleType("tetherjax._physics.system_sweep")
     fake.run_sweep_file = fake_run
-    monkeypatch.setitem(sys.modules, "tetherjax._system_sweep", fake)
+    monkeypatch.setitem(sys.modules, "tetherjax._physics.system_sweep", fake)
     path = write(tmp_path, 'name = "phys"\n[system]\nmass = 500.0\n[axes.altitude]\nvalues = [110e3, 120e3]\n')
     run = run_sweep_file(path, tmp_path / "o", quiet=True)
     (p, data, out_dir, quiet), = calls
@@ -218,9 +218,9 @@ def test_system_sweep_is_handed_over(tmp_path, monkeypatch):
 
 
 def test_system_sweep_without_front_end_is_a_clear_error(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "tetherjax._system_sweep", None)  # import fails
+    monkeypatch.setitem(sys.modules, "tetherjax._physics.system_sweep", None)  # import fails
     path = write(tmp_path, 'name = "phys"\n[atmosphere]\nmodel = "msis"\n')
-    with pytest.raises(SweepFileError, match="needs tetherjax._system_sweep"):
+    with pytest.raises(SweepFileError, match="needs tetherjax._physics.system_sweep"):
         run_sweep_file(path, tmp_path, quiet=True)
     assert main(["sweep", str(path), "-o", str(tmp_path)]) == 2
     assert "physical-system sweep" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 import tetherjax as tj
-from tetherjax._system import EARTH_EQUATORIAL_RADIUS, MU_EARTH
+from tetherjax._physics.system import EARTH_EQUATORIAL_RADIUS, MU_EARTH
 
 NOTE_EXP = tj.ExponentialAtmosphere.note()
 

@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-from tetherjax._system_sweep import (
+from tetherjax._physics.system_sweep import (
     SweepFileError,
     _plot_lines,
     _plot_map,
@@ -282,10 +282,10 @@ def test_shipped_sweeps_exist():
             "altitude-diameter-solar-max", "altitude-exponential-note"} <= names
 
 
-@pytest.mark.skipif(importlib.util.find_spec("tetherjax._cmd_sweep") is None,
+@pytest.mark.skipif(importlib.util.find_spec("tetherjax._cli.sweep") is None,
                     reason="the sweep CLI is not installed")
 def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
-    from tetherjax._cli import main
+    from tetherjax._cli.main import main
 
     path, _ = write(tmp_path, SMALL_MAP, "small-map.toml")
     assert main(["sweep", str(path), "-o", str(tmp_path / "cli"), "--quiet"]) == 0

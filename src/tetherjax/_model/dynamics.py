@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._equilibrium import equilibrium
-from ._params import Params
+from .._equilibrium.steady_state import equilibrium
+from .params import Params
 
 
 def vector_field(t: jax.Array | float, state: jax.Array, p: Params) -> jax.Array:

@@ -19,9 +19,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._equilibrium import equilibrium
-from ._linear import LinearCoefficients, linear_coefficients, state_matrix
-from ._params import Params
+from .._equilibrium.steady_state import equilibrium
+from .._linearisation.state_matrix import LinearCoefficients, linear_coefficients, state_matrix
+from .._model.params import Params
 
 BAIRSTOW_STEPS = 2
 """Newton (Bairstow) steps polishing Ferrari's split of the quartic.  Ferrari's form is

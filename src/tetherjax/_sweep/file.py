@@ -18,7 +18,7 @@
 Every mistake is reported as a :class:`SweepFileError` naming the file, the key and
 what is allowed.  A file with a top-level ``[system]`` or ``[atmosphere]`` table
 describes a physical system rather than the Note's groups; it is handed whole to
-``tetherjax._system_sweep`` (the physical front end).
+``tetherjax._physics.system_sweep`` (the physical front end).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._maps import MAX_PANELS, default_axes
-from ._params import _RANGES, FIELDS, UNITS, _range_text
-from ._sweep import QUANTITIES
+from .._output.maps import MAX_PANELS, default_axes
+from .._model.params import _RANGES, FIELDS, UNITS, _range_text
+from .engine import QUANTITIES
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -128,7 +128,7 @@ def load_sweep_file(path: str | Path) -> SweepSpec:
     if is_system_sweep(data):
         raise SweepFileError(
             f"{path}: has a [system] or [atmosphere] table: it is a physical-system sweep, "
-            "run by tetherjax._system_sweep; use run_sweep_file() or `tetherjax sweep`"
+            "run by tetherjax._physics.system_sweep; use run_sweep_file() or `tetherjax sweep`"
         )
     return parse_sweep(data, path, text)
 
@@ -412,8 +412,8 @@ def run_sweep_file(
     text, beside the fixed parameters and the tetherjax version (see
     :func:`tetherjax.sweep`), so that a result file says how it was made.
     """
-    from ._maps import plot_map
-    from ._sweep import sweep
+    from .._output.maps import plot_map
+    from .engine import sweep
 
     path = Path(path)
     out_dir = Path(out_dir)
@@ -429,11 +429,11 @@ def run_sweep_file(
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}
     if spec.description:
         attrs["description"] = spec.description
-    from ._sharding import process_info, resolve_devices
+    from .sharding import process_info, resolve_devices
 
     before = 0
     if store is not None and (Path(store) / ".tetherjax" / "done").is_dir():
-        from ._store import points_done_by
+        from .store import points_done_by
 
         before = points_done_by(store, *process_info())
     start = time.perf_counter()
@@ -452,7 +452,7 @@ def run_sweep_file(
     out_dir.mkdir(parents=True, exist_ok=True)
     n_devices = len(resolve_devices(devices))
     if store is not None:
-        from ._store import points_done_by, store_status
+        from .store import points_done_by, store_status
 
         png_path: Path | None = out_dir / f"{spec.name}.png"
         if store_status(store).complete:
@@ -478,13 +478,13 @@ def _run_system_sweep(path: Path, data: dict[str, Any], out_dir: Path, quiet: bo
     returns ``(dataset, png_path)``; the NetCDF file is written here."""
     try:
         # Through sys.modules (not the package attribute), so the module can be swapped.
-        _system_sweep = importlib.import_module("tetherjax._system_sweep")
+        _system_sweep = importlib.import_module("tetherjax._physics.system_sweep")
     except ModuleNotFoundError as exc:
-        if exc.name != "tetherjax._system_sweep":
+        if exc.name != "tetherjax._physics.system_sweep":
             raise
         raise SweepFileError(
             f"{path}: a [system] or [atmosphere] table makes this a physical-system sweep, which "
-            "needs tetherjax._system_sweep (the physical front end); this installation lacks it"
+            "needs tetherjax._physics.system_sweep (the physical front end); this installation lacks it"
         ) from None
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -506,7 +506,7 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     lines = [f"{name}: {n:,} points ({shape})"]
     if run.store is not None:
         # Counts from the blocks' markers: the store is never read whole.
-        from ._store import store_status
+        from .store import store_status
 
         status = store_status(run.store)
         text = f"  steady state at {100 * status.valid / max(status.points_done, 1):.1f}%"

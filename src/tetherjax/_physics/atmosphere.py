@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._params import ParameterError
+from .._model.params import ParameterError
 
 MSIS_ALTITUDE_RANGE: tuple[float, float] = (0.0, 1.0e6)
 """Altitudes (m) at which :class:`MSISAtmosphere` answers: 0 to 1000 km.  NRLMSIS 2.1

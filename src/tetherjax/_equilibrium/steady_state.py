@@ -7,7 +7,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._params import Params
+from .._model.params import Params
 
 
 class Equilibrium(NamedTuple):

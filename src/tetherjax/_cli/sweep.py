@@ -77,16 +77,16 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ._sweepfile import SweepFileError, load_sweep_file, run_sweep_file, summary
+    from .._sweep.file import SweepFileError, load_sweep_file, run_sweep_file, summary
 
     if args.distributed:
-        from ._sharding import initialize_distributed
+        from .._sweep.sharding import initialize_distributed
 
         if args.store is None:
             raise SweepFileError("--distributed needs --store PATH.zarr on a shared file system")
         initialize_distributed()
     if args.dry_run:
-        from ._store import dry_run
+        from .._sweep.store import dry_run
 
         spec = load_sweep_file(args.file)
         plan = dry_run(

@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._params import FIELDS, UNITS
-from ._sweep import infer_spacing
+from .._model.params import FIELDS, UNITS
+from .._sweep.engine import infer_spacing
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -456,6 +456,6 @@ def _default_title(
 
 
 def _is_paper(field: str, value: float) -> bool:
-    from ._params import PAPER
+    from .._model.params import PAPER
 
     return float(value) == PAPER[field]

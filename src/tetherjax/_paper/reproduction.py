@@ -12,10 +12,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._equilibrium import equilibrium
-from ._params import Params
-from ._spectrum import eigenmodes, note_mode_shape
-from ._stability import lambda_crit, lambda_crit_approx
+from .._equilibrium.steady_state import equilibrium
+from .._model.params import Params
+from .._spectrum.quartic import eigenmodes, note_mode_shape
+from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx
 
 SUBSATELLITE_MASS = 500.0
 """kg, the Note's hardware; only T_s needs it (every other quantity is per unit mass)."""

@@ -14,10 +14,10 @@ import re
 import sys
 
 COMMAND_MODULES = (
-    "tetherjax._cmd_paper",  # paper, point
-    "tetherjax._cmd_boundary",  # boundary
-    "tetherjax._cmd_sweep",  # sweep
-    "tetherjax._cmd_simulate",  # simulate
+    "tetherjax._cli.paper",  # paper, point
+    "tetherjax._cli.boundary",  # boundary
+    "tetherjax._cli.sweep",  # sweep
+    "tetherjax._cli.simulate",  # simulate
 )
 
 
@@ -37,7 +37,7 @@ class CLIError(Exception):
 def add_param_args(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
     """Add ``--lam --ea-m --rho-cds-m --radius --omega --omega-earth --l0`` (defaults:
     the Note's numeric example) to a command, except the fields in ``skip``."""
-    from ._params import FIELDS, LONG_NAMES, PAPER, UNITS
+    from .._model.params import FIELDS, LONG_NAMES, PAPER, UNITS
 
     group = parser.add_argument_group("system parameters (default: the Note's example)")
     for name in FIELDS:
@@ -56,7 +56,7 @@ def add_param_args(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) 
 def params_from_args(args: argparse.Namespace, **overrides: float):
     """Scalar, validated :class:`Params` from the flags of :func:`add_param_args`;
     a non-physical value raises ParameterError naming it."""
-    from ._params import FIELDS, PAPER, Params
+    from .._model.params import FIELDS, PAPER, Params
 
     values = {f: float(getattr(args, f, PAPER[f])) for f in FIELDS}
     values.update(overrides)
@@ -64,7 +64,7 @@ def params_from_args(args: argparse.Namespace, **overrides: float):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .. import __version__
 
     parser = _Parser(
         prog="tetherjax",
@@ -105,7 +105,7 @@ def _enable_compilation_cache() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ._params import ParameterError
+    from .._model.params import ParameterError
 
     parser = build_parser()
     args = parser.parse_args(argv)

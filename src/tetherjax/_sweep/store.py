@@ -7,7 +7,7 @@ variable (λ-free variables, which lack the λ dimension, are chunked by the blo
 other sides and written by the blocks at the first λ block).  A block is evaluated
 by the sweep kernel on its own slice of the axes, padded to the full block shape at
 the grid's edges (so there is one compiled program), and D blocks go out at a time,
-one per local device (:class:`tetherjax._sweep._Kernel`).
+one per local device (:class:`tetherjax._sweep.engine._Kernel`).
 
 Crash safety (the marker protocol).  ``PATH/.tetherjax/done/<block index>`` says
 that every chunk of that block is written: it is created *after* the block's data,
@@ -47,8 +47,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._params import LONG_NAMES, UNITS
-from ._sweep import (
+from .._model.params import LONG_NAMES, UNITS
+from .engine import (
     _MODE_FIELDS,
     QUANTITIES,
     QUANTITY_META,
@@ -79,7 +79,7 @@ benchmarks/results/sweep.csv): the base of the dry run's memory estimate."""
 
 XLA_BYTES_PER_POINT = {True: 350.0, False: 3.0}
 """XLA temporaries per grid point of a chunk, with / without the spectrum (see
-:data:`tetherjax._sweep.DEFAULT_CHUNK_SIZE`)."""
+:data:`tetherjax._sweep.engine.DEFAULT_CHUNK_SIZE`)."""
 
 
 class StoreMismatchError(ValueError):
@@ -95,7 +95,7 @@ def _digest(data: bytes) -> str:
 
 def _spec(axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str]) -> dict:
     """The sweep's specification as JSON-able data (axis values by their hash)."""
-    from . import __version__
+    from .. import __version__
 
     return {
         "format": STORE_FORMAT,
@@ -352,7 +352,7 @@ def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out)
 
 def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_Blocks, dict]:
     """Open (checking its fingerprint) or create the store; returns its blocks."""
-    from ._sharding import process_info
+    from .sharding import process_info
 
     index, _ = process_info()
     spec = _spec(axes, fixed, wanted)
@@ -369,7 +369,7 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
         return _Blocks(names, sizes, _open_existing(path, spec, fp)), spec
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
     plan = _plan(axes, wanted, chunk)
-    from ._sweep import _dataset
+    from .engine import _dataset
 
     # The global attributes of an in-memory sweep, plus the store's own.
     template = _dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {}, {})
@@ -398,7 +398,7 @@ def sweep_to_store(
     this process's unmarked blocks into the store, return it opened lazily."""
     import xarray as xr
 
-    from ._sharding import process_info, resolve_devices
+    from .sharding import process_info, resolve_devices
 
     path = Path(store)
     zarr = _import_zarr()
@@ -525,7 +525,7 @@ def dry_run(
     kernel (D chunks, after a first call that compiles it), plus, with a store, the
     time to copy out and write one block (into a throwaway store), times D.  Memory
     is estimated from :data:`RUNTIME_MIB` and :data:`XLA_BYTES_PER_POINT`."""
-    from ._sharding import process_info, resolve_devices
+    from .sharding import process_info, resolve_devices
 
     axes = _check_axes(axes)
     fixed_values = _check_fixed(fixed, axes)

@@ -7,7 +7,7 @@ import argparse
 import json
 import math
 
-from ._cli import CLIError, add_param_args
+from .main import CLIError, add_param_args
 
 _DESCRIPTION = """\
 Solve for the value of one parameter (--solve-for) at which the system crosses the
@@ -25,8 +25,8 @@ example: the smallest EA/m that keeps the Note's 115 km case stable
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ._boundary import DEFAULT_SAMPLES
-    from ._params import FIELDS
+    from .._boundary.search import DEFAULT_SAMPLES
+    from .._model.params import FIELDS
 
     parser = subparsers.add_parser(
         "boundary",
@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
     import jax
     import jax.numpy as jnp
 
-    from ._boundary import boundary_value, find_boundary
-    from ._params import FIELDS, LONG_NAMES, PAPER, UNITS, Params
-    from ._stability import lambda_crit_approx
+    from .._boundary.search import boundary_value, find_boundary
+    from .._model.params import FIELDS, LONG_NAMES, PAPER, UNITS, Params
+    from .._stability.routh_hurwitz import lambda_crit_approx
 
     name = args.solve_for
     lo, hi = float(args.lo), float(args.hi)

@@ -1,7 +1,7 @@
 """Nonlinear time-domain simulation of Eqs. (1)-(8) of Onoda & Watanabe, and the growth
 rates measured from it.
 
-The linear analysis (Eqs. (15)-(17), :mod:`tetherjax._spectrum`) predicts that the
+The linear analysis (Eqs. (15)-(17), :mod:`tetherjax._spectrum.quartic`) predicts that the
 least stable mode's amplitude grows as exp(Re s t).  This module integrates the full
 nonlinear equations (:func:`tetherjax.vector_field`, the one implementation of them)
 with diffrax, so that prediction can be checked and followed to where it stops: the
@@ -18,7 +18,7 @@ Numerics, and why:
   an exact fixed point, so that tolerances apply to the deviation itself.  (Added to the
   state, a 1-m deviation keeps ~11 significant digits.)
 - **Scaled units.**  Time in 1/ω, lengths in l0, velocities in l0 ω: every term of the
-  scaled equations is of order one (as in :mod:`tetherjax._linear`).  Inputs and
+  scaled equations is of order one (as in :mod:`tetherjax._linearisation.state_matrix`).  Inputs and
   results are in SI.
 - **Solver.**  Tsit5 (5th order, embedded error estimate) with a PID step-size
   controller; Dopri8 is available for tight tolerances.  The fast (mostly radial) mode
@@ -45,10 +45,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._dynamics import vector_field
-from ._equilibrium import equilibrium, inputs_valid
-from ._params import PAPER, Params
-from ._spectrum import eigenmodes
+from .._model.dynamics import vector_field
+from .._equilibrium.steady_state import equilibrium, inputs_valid
+from .._model.params import PAPER, Params
+from .._spectrum.quartic import eigenmodes
 
 SOLVERS = ("tsit5", "dopri5", "dopri8")
 """Names accepted by ``solver=`` (diffrax's Tsit5, Dopri5, Dopri8)."""

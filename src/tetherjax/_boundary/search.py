@@ -44,10 +44,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equilibrium import inputs_valid
-from ._params import FIELDS, UNITS, Params, ParameterError, check_physical
-from ._spectrum import dimensionless_polynomial
-from ._stability import boundary_function, is_stable, lambda_form, stable_in_lambda
+from .._equilibrium.steady_state import inputs_valid
+from .._model.params import FIELDS, UNITS, Params, ParameterError, check_physical
+from .._spectrum.quartic import dimensionless_polynomial
+from .._stability.routh_hurwitz import boundary_function, is_stable, lambda_form, stable_in_lambda
 
 DEFAULT_SAMPLES = 33
 """Points of the grid on which :func:`find_boundary` counts the crossings of the
@@ -395,7 +395,7 @@ def find_boundary(
     third Hurwitz determinant Δ3 (:func:`~tetherjax.boundary_function`).  The method
     (grid count of the crossings, Chandrupatla's bracketed solver in the cell of the
     change, implicit-function-theorem derivatives) is described in the module
-    docstring of ``tetherjax._boundary``.
+    docstring of ``tetherjax._boundary.search``.
 
     For ``name = "lam"`` the answer is the exact critical gradient λ* of
     :func:`~tetherjax.lambda_crit` (closed form), which it agrees with to round-off.

@@ -41,11 +41,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._atmosphere import Atmosphere
-from ._equilibrium import equilibrium
-from ._params import FIELDS as PARAM_FIELDS
-from ._params import ParameterError, Params
-from ._stability import is_stable
+from .atmosphere import Atmosphere
+from .._equilibrium.steady_state import equilibrium
+from .._model.params import FIELDS as PARAM_FIELDS
+from .._model.params import ParameterError, Params
+from .._stability.routh_hurwitz import is_stable
 
 MU_EARTH = 3.986004418e14
 """Earth's gravitational parameter GM (m³/s²), WGS84 / EGM96."""

@@ -7,7 +7,7 @@ import argparse
 import math
 import os
 
-from ._cli import CLIError, add_param_args, params_from_args
+from .main import CLIError, add_param_args, params_from_args
 
 MODE_CHOICES = ("least_stable", "fast", "slow", "0", "1", "2", "3")
 
@@ -78,7 +78,7 @@ def _write_dataset(path, p, sol, dep, linear_dev, summary) -> None:
     import numpy as np
     import xarray as xr
 
-    from ._params import FIELDS, LONG_NAMES, UNITS
+    from .._model.params import FIELDS, LONG_NAMES, UNITS
 
     ts = np.asarray(sol.ts)
     states = np.asarray(sol.states)
@@ -122,8 +122,8 @@ def run(args: argparse.Namespace) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from ._equilibrium import equilibrium
-    from ._simulate import (
+    from .._equilibrium.steady_state import equilibrium
+    from .._simulate.nonlinear import (
         initial_from_mode,
         initial_from_offset,
         linear_departure,
@@ -135,8 +135,8 @@ def run(args: argparse.Namespace) -> int:
         tolerance_check,
         jacobi_change,
     )
-    from ._simulate_plots import plot_amplitude, plot_locus
-    from ._spectrum import eigenmodes
+    from .._simulate.plots import plot_amplitude, plot_locus
+    from .._spectrum.quartic import eigenmodes
 
     os.makedirs(args.output, exist_ok=True)
     mode = args.mode if not args.mode.isdigit() else int(args.mode)

@@ -11,8 +11,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._equilibrium import Equilibrium, equilibrium
-from ._params import Params
+from .._equilibrium.steady_state import Equilibrium, equilibrium
+from .._model.params import Params
 
 
 class LinearCoefficients(NamedTuple):

@@ -8,7 +8,7 @@ import math
 
 
 def register(sub) -> None:
-    from ._cli import add_param_args
+    from .main import add_param_args
 
     paper = sub.add_parser(
         "paper",
@@ -47,8 +47,8 @@ def _fmt(value: float) -> str:
 
 
 def run_paper(args: argparse.Namespace) -> int:
-    from ._figures import plot_unstable_mode
-    from ._paper import steady_state_rows, summary_values, table1_rows
+    from .._paper.figures import plot_unstable_mode
+    from .._paper.reproduction import steady_state_rows, summary_values, table1_rows
 
     steady = steady_state_rows()
     table = table1_rows()
@@ -89,10 +89,10 @@ def _print_rows(title: str, rows) -> None:
 def run_point(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ._cli import params_from_args
-    from ._equilibrium import equilibrium
-    from ._spectrum import eigenvalues
-    from ._stability import is_stable, lambda_crit, lambda_crit_approx
+    from .main import params_from_args
+    from .._equilibrium.steady_state import equilibrium
+    from .._spectrum.quartic import eigenvalues
+    from .._stability.routh_hurwitz import is_stable, lambda_crit, lambda_crit_approx
 
     import jax
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._paper import unstable_mode_locus
-from ._params import Params
+from .reproduction import unstable_mode_locus
+from .._model.params import Params
 
 
 def plot_unstable_mode(path: str | Path, p: Params | None = None, periods: float = 10.0) -> Path:

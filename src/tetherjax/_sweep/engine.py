@@ -11,7 +11,7 @@ size, and the results do not depend on the chunk size, bit for bit (see
 :class:`_Tiling` for what that takes on XLA's CPU backend).
 
 λ is special.  It enters the characteristic polynomial linearly (see
-:mod:`tetherjax._stability`), so the λ-free parts of the Routh-Hurwitz test
+:mod:`tetherjax._stability.routh_hurwitz`), so the λ-free parts of the Routh-Hurwitz test
 (:func:`lambda_form`) are computed once per point of the *other* axes and the test
 itself (:func:`stable_in_lambda`) is a cheap broadcast over the λ axis.  The grid is
 therefore laid out internally as (points of the other axes, λ); the λ-free results
@@ -31,10 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._equilibrium import equilibrium
-from ._params import _RANGES, FIELDS, LONG_NAMES, PAPER, UNITS, ParameterError, Params, _range_text
-from ._spectrum import least_stable_mode
-from ._stability import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
+from .._equilibrium.steady_state import equilibrium
+from .._model.params import _RANGES, FIELDS, LONG_NAMES, PAPER, UNITS, ParameterError, Params, _range_text
+from .._spectrum.quartic import least_stable_mode
+from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -317,7 +317,7 @@ def sweep(
             order (e.g. ``{"lam": np.geomspace(1e-6, 1e-3, 300), "ea_m": [5, 10, 20]}``);
             values in the field's unit (:data:`tetherjax.UNITS`), finite.
         fixed: values of other fields; fields in neither take the Note's values
-            (:data:`tetherjax._params.PAPER`).  Each must be inside its own range.
+            (:data:`tetherjax._model.params.PAPER`).  Each must be inside its own range.
         quantities: data variables to compute, a subset of :data:`QUANTITIES`
             (default: all); ``valid`` is always included.
         quiet: no progress bar (otherwise one appears on sweeps longer than a second).
@@ -332,7 +332,7 @@ def sweep(
             for the first n, or a sequence of devices.  The results do not depend
             on it, bit for bit.
         store: a folder ``PATH.zarr``: write the results there block by block
-            (a chunked Zarr store, :mod:`tetherjax._store`) instead of holding them
+            (a chunked Zarr store, :mod:`tetherjax._sweep.store`) instead of holding them
             in memory, resume from the blocks a killed run already finished, and
             return the store opened lazily with :func:`xarray.open_zarr`.  In a
             multi-host run (``jax.distributed``) every process computes its share
@@ -368,12 +368,12 @@ def sweep(
             )
 
     if store is not None:
-        from ._store import sweep_to_store
+        from .store import sweep_to_store
 
         return sweep_to_store(
             store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices
         )
-    from ._sharding import process_info
+    from .sharding import process_info
 
     if process_info()[1] > 1:
         raise ValueError(
@@ -418,7 +418,7 @@ def _plan(axes: dict[str, np.ndarray], wanted: frozenset[str], chunk: int) -> _P
 
 class _Kernel:
     """The chunk kernel of a plan on D local devices: one step evaluates D chunks, one
-    per device, through :func:`tetherjax._sharding.per_device` (``jax.shard_map``).
+    per device, through :func:`tetherjax._sweep.sharding.per_device` (``jax.shard_map``).
     Every device runs the single-device program on a chunk of the same shape, so a
     point's result does not depend on the number of devices, bit for bit.  With one
     device the jitted :func:`_sweep_chunk` is called directly.
@@ -427,7 +427,7 @@ class _Kernel:
     of the grid) or share the same (an in-memory sweep hands them other tiles)."""
 
     def __init__(self, plan: "_Plan", fixed: dict[str, float], devices: tuple[Any, ...]) -> None:
-        from . import _sharding
+        from . import sharding as _sharding
 
         self.plan = plan
         self.devices = devices
@@ -453,7 +453,7 @@ class _Kernel:
         if self.n == 1:
             (other_axes, lam_axis), = axes
             return tuple(jnp.asarray(a) for a in other_axes), jnp.asarray(lam_axis)
-        from ._sharding import stacked
+        from .sharding import stacked
 
         if len(axes) == 1:
             axes = axes * self.n
@@ -480,7 +480,7 @@ class _Kernel:
 
 @functools.lru_cache(maxsize=32)
 def _sharded_chunk(devices: tuple[Any, ...], **static: Any):
-    from ._sharding import per_device
+    from .sharding import per_device
 
     return per_device(functools.partial(_sweep_chunk, **static), devices, 4)
 
@@ -568,7 +568,7 @@ def _evaluate(
     """Run the chunks and fill the host arrays: (points of the other axes, λ) for
     the per-point quantities, (points of the other axes,) for the λ-free ones.
     With D devices, D consecutive chunks go out per step, one per device."""
-    from ._sharding import resolve_devices
+    from .sharding import resolve_devices
 
     devices = resolve_devices(devices)
     kernel = _Kernel(plan, fixed, devices)
@@ -613,7 +613,7 @@ def _dataset(
     last place by a view, no copy), units and provenance in the attributes."""
     import xarray as xr
 
-    from . import __version__
+    from .. import __version__
 
     names, other, other_shape = plan.names, plan.other, plan.other_shape
 

@@ -51,11 +51,11 @@ from typing import Any
 
 import numpy as np
 
-from ._atmosphere import SOLAR_ACTIVITY, ExponentialAtmosphere, MSISAtmosphere
-from ._params import LONG_NAMES as PARAM_LONG_NAMES
-from ._params import UNITS as PARAM_UNITS
-from ._params import ParameterError
-from ._system import INPUTS, NOTE_HARDWARE, STATUS_MEANING, System
+from .atmosphere import SOLAR_ACTIVITY, ExponentialAtmosphere, MSISAtmosphere
+from .._model.params import LONG_NAMES as PARAM_LONG_NAMES
+from .._model.params import UNITS as PARAM_UNITS
+from .._model.params import ParameterError
+from .system import INPUTS, NOTE_HARDWARE, STATUS_MEANING, System
 
 TOP_KEYS = ("name", "description", "system", "atmosphere", "axes", "stabilise", "plot")
 MODELS = ("msis", "exponential")
@@ -460,8 +460,8 @@ def compute(spec: Spec, quiet: bool = True):
     (with [stabilise]) the critical input at every grid point, as an xarray Dataset."""
     import xarray as xr
 
-    from . import __version__
-    from ._system import critical_input, operating_point
+    from .. import __version__
+    from .system import critical_input, operating_point
 
     dims = tuple(a.name for a in spec.axes)
     shape = tuple(a.values.size for a in spec.axes)
@@ -555,9 +555,9 @@ def compute(spec: Spec, quiet: bool = True):
 def _core(p):
     import jax
 
-    from ._equilibrium import equilibrium
-    from ._spectrum import least_stable_mode
-    from ._stability import is_stable, lambda_crit, lambda_crit_approx
+    from .._equilibrium.steady_state import equilibrium
+    from .._spectrum.quartic import least_stable_mode
+    from .._stability.routh_hurwitz import is_stable, lambda_crit, lambda_crit_approx
 
     global _CORE_JIT
     if _CORE_JIT is None:
@@ -581,8 +581,8 @@ def _derived(p) -> dict[str, np.ndarray]:
     of two (few compilations across sweeps of different sizes)."""
     import jax
 
-    from ._params import Params
-    from ._system import pad_size
+    from .._model.params import Params
+    from .system import pad_size
 
     p = p.broadcast()
     shape = p.shape

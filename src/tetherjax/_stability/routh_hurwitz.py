@@ -26,9 +26,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._equilibrium import equilibrium
-from ._params import Params
-from ._spectrum import dimensionless_polynomial
+from .._equilibrium.steady_state import equilibrium
+from .._model.params import Params
+from .._spectrum.quartic import dimensionless_polynomial
 
 
 class LambdaForm(NamedTuple):

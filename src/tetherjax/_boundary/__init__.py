@@ -1,0 +1,1 @@
+"""Stability boundaries in any parameter, with implicit gradients."""

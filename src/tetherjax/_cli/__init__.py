@@ -1,0 +1,1 @@
+"""The ``tetherjax`` command line."""

@@ -1,0 +1,1 @@
+"""Steady states (the Note's closed form, Eqs. (10)-(14))."""

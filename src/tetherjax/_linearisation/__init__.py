@@ -1,0 +1,1 @@
+"""Linearisation about the steady state (the Note's Eqs. (15)-(16))."""

@@ -1,0 +1,1 @@
+"""The model: the Note's parameters and equations of motion."""

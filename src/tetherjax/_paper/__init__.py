@@ -1,0 +1,1 @@
+"""The Note's printed numbers and Fig. 2, reproduced."""

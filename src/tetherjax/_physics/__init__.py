@@ -1,0 +1,1 @@
+"""Physical inputs: atmospheres and hardware -> the Note's parameter groups."""

@@ -1,0 +1,1 @@
+"""Nonlinear simulation of Eqs. (1)-(8) with diffrax."""

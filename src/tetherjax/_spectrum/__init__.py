@@ -1,0 +1,1 @@
+"""Eigenvalues: the characteristic polynomial and its roots."""

@@ -1,0 +1,1 @@
+"""Exact stability: Routh-Hurwitz tests and the critical gradient."""

@@ -1,0 +1,1 @@
+"""N-D sweeps: the tiled engine, sharding, crash-safe stores and sweep files."""
