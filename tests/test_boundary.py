@@ -306,17 +306,21 @@ def test_lambda_gradient_matches_closed_form():
 
 def test_failed_points_do_not_poison_the_gradient_of_shared_parameters():
     """A batch over λ with one point that has no crossing: masking it off (double
-    where) leaves d(sum of the others)/d(shared scalar) finite and equal to the sum
+    where, on the input and the output) leaves d(sum of the others)/d(shared scalar) finite and equal to the sum
     of the single-point gradients."""
     lams = jnp.asarray([6e-5, 1.5e-4, 2.5e-4, 3e-5, 1e-4, 2e-4, 3e-4, 1e-9])
 
-    def total(rho, l0):
-        p = tj.Params.paper(lam=lams, rho_cds_m=rho, l0=l0)
-        result = tj.find_boundary(p, "ea_m", 1.0, 1e4)
-        return jnp.sum(jnp.where(result.ok, result.value, 0.0))
-
     ok = np.asarray(tj.find_boundary(tj.Params.paper(lam=lams), "ea_m", 1.0, 1e4).ok)
     assert ok[:-1].all() and not ok[-1]  # λ = 1e-9: stable for every EA/m in range
+
+    def total(rho, l0):
+        # Double where: the failed point's input is replaced by a good one, then
+        # its output is masked (a NaN result has NaN gradients, see below).
+        safe = jnp.where(ok, lams, lams[0])
+        p = tj.Params.paper(lam=safe, rho_cds_m=rho, l0=l0)
+        result = tj.find_boundary(p, "ea_m", 1.0, 1e4)
+        return jnp.sum(jnp.where(ok, result.value, 0.0))
+
     d_rho, d_l0 = jax.grad(total, (0, 1))(2e-9, 1e5)
     expected = np.zeros(2)
     for lam in np.asarray(lams)[:-1]:
@@ -512,3 +516,36 @@ def test_cli_errors_are_one_line_exit_2(capsys, args, message):
     assert main(["boundary", *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and "Traceback" not in err
+
+
+# --- issue 11: a NaN answer has NaN derivatives, never zeros ------------------------
+
+
+def _all_nan(tree) -> bool:
+    return all(bool(np.all(np.isnan(np.asarray(v)))) for v in jax.tree.leaves(tree))
+
+
+@pytest.mark.parametrize("mode", ["grad", "jacfwd", "jacrev"])
+@pytest.mark.parametrize(
+    "lo, hi, why",
+    [(1.0, 1e4, "no crossing"), (1e4, 1.0, "reversed bracket")],
+)
+def test_gradient_of_a_nan_boundary_is_nan(mode, lo, hi, why):
+    p = tj.Params.paper(lam=1e-9)  # stable for every EA/m in [1, 1e4]: no crossing
+    transform = getattr(jax, mode)
+    result = tj.find_boundary(p, "ea_m", lo, hi)
+    assert bool(jnp.isnan(result.value)), why
+    g = transform(lambda q: tj.find_boundary(q, "ea_m", lo, hi).value)(p)
+    assert _all_nan(g), (why, g)
+    g_lo, g_hi = transform(lambda a, b: tj.find_boundary(p, "ea_m", a, b).value, (0, 1))(lo, hi)
+    assert _all_nan((g_lo, g_hi)), why
+
+
+@pytest.mark.parametrize("mode", ["grad", "jacfwd", "jacrev"])
+def test_gradient_of_lambda_crit_at_an_invalid_point_is_nan(mode):
+    p = tj.Params.paper(ea_m=jnp.asarray(0.3))  # below 3 ω² l0: no steady state
+    assert bool(jnp.isnan(tj.lambda_crit(p)))
+    assert _all_nan(getattr(jax, mode)(tj.lambda_crit)(p))
+    # and the good point next to it keeps its finite gradient
+    good = getattr(jax, mode)(tj.lambda_crit)(tj.Params.paper())
+    assert all(np.isfinite(float(getattr(good, f))) for f in tj.FIELDS if f != "lam")

@@ -73,3 +73,30 @@ def test_scalar_validation_names_parameter_and_range(field, value, fragment):
 def test_arrays_are_not_validated():
     p = tj.Params.paper(ea_m=jnp.array([-1.0, 20.0]))
     assert p.shape == (2,)
+
+
+# --- issue 11: fields that are not real numbers are refused, naming the field -------
+
+
+@pytest.mark.parametrize(
+    "field, value, what",
+    [
+        ("lam", "1e-4", "string"),
+        ("lam", None, "None"),
+        ("ea_m", True, "boolean"),
+        ("l0", np.array([True, False]), "boolean array"),
+        ("radius", np.array(["6.6e6"]), "dtype"),
+    ],
+)
+def test_params_refuses_values_that_are_not_real_numbers(field, value, what):
+    with pytest.raises(tj.ParameterError, match=rf"field {field} .*{what}"):
+        tj.Params.paper(**{field: value})
+    with pytest.raises(TypeError):
+        tj.Params.paper(**{field: value})
+
+
+def test_params_still_takes_numbers_lists_and_arrays():
+    assert tj.Params.paper(lam=2).lam == 2
+    assert tj.Params.paper(lam=[1e-4, 2e-4]).shape == (2,)
+    assert tj.Params.paper(l0=np.float32(1e5)).shape == ()
+    assert jax.jit(lambda q: tj.Params.paper(lam=q).lam)(1e-4) == 1e-4

@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._equilibrium.steady_state import inputs_valid
+from .._model.masking import nan_unless
 from .._model.params import FIELDS, UNITS, Params, ParameterError, check_physical
 from .._spectrum.quartic import dimensionless_polynomial
 from .._stability.routh_hurwitz import boundary_function, is_stable, lambda_form, stable_in_lambda
@@ -303,8 +304,8 @@ def _implicit_root(index: jax.Array, y: jax.Array, p: Params) -> jax.Array:
     in place of any derivative through the solver (``y`` must carry none).  The
     partials are primal values, so the tangent is a weighted sum of the dθ, which
     reverse mode transposes for free.  Where ``y`` is NaN (a failed solve) the tangent
-    is NaN but its weights are zero, so that a cotangent masked off there (the
-    double-where pattern) leaves the gradient of shared parameters finite."""
+    is NaN under every mode of differentiation (:func:`nan_unless`); for finite
+    gradients of a batch with failed points, mask their *inputs* (double where)."""
     del index, p
     return y
 
@@ -324,7 +325,9 @@ def _implicit_root_jvp(primals, tangents):
     for i, dv in enumerate(dp.tree_flatten()[0]):
         weight = jnp.where(ok & (index != i), -partials[i] / d_y, 0.0)
         tangent = tangent + weight * dv
-    return y, jnp.where(ok, tangent, jnp.nan)
+    # NaN weights (not a NaN constant) where the solve failed, so that reverse mode
+    # (the transpose of this linear map) gives NaN gradients of a NaN result too.
+    return y, nan_unless(ok, tangent)
 
 
 def _broadcast_inputs(p: Params, lo, hi) -> tuple[Params, jax.Array, jax.Array]:
@@ -424,14 +427,22 @@ def find_boundary(
     for lo, hi) by the implicit function theorem, dy*/dθ = -(∂Δ3/∂θ)/(∂Δ3/∂y).  The
     points of a batch are independent, so for a batch ``jax.grad`` of
     ``value.sum()`` gives the partial derivatives of every point in one pass.
+    Where ``value`` is NaN its derivatives are NaN too (in every field, lo and hi
+    included, under grad, jacfwd and jacrev): to differentiate a batch holding
+    failed points, replace their inputs by a good point first (double where).
     """
     index = _field_index(name)
     if samples < 2:
         raise ValueError(f"samples = {samples} must be at least 2")
     p, lo, hi = _broadcast_inputs(p, lo, hi)
+    lo_in, hi_in = jnp.where(jnp.isfinite(lo), lo, 0.0), jnp.where(jnp.isfinite(hi), hi, 0.0)
     fixed, lo, hi = jax.lax.stop_gradient((p, lo, hi))
     raw = _solve_jit(fixed, index, lo, hi, samples=samples)
-    return raw._replace(value=_implicit_root_jit(index, raw.value, p))
+    value = _implicit_root_jit(index, raw.value, p)
+    # lo and hi do not move a root inside the bracket (zero derivative), but a NaN
+    # answer (no crossing, a reversed bracket) has NaN derivatives in them too.
+    value = value + nan_unless(raw.flag == BoundaryFlag.OK, 0.0 * (lo_in + hi_in))
+    return raw._replace(value=value)
 
 
 def _first_bad_sample(p: Params, name: str, lo: float, hi: float, samples: int) -> str:

@@ -80,6 +80,48 @@ class ParameterError(ValueError):
     """A non-physical parameter value given to a scalar front end."""
 
 
+class ParameterTypeError(ParameterError, TypeError):
+    """A :class:`Params` field that is not a real number or a real array (a string,
+    None, a boolean): refused at construction, naming the field."""
+
+
+def _check_type(name: str, value: Any) -> None:
+    """Refuse a field value that is not a real number or a real (float/int) array.
+
+    Strings would fail later inside JAX, None has no meaning, and booleans would
+    silently mean 0 or 1 in the field's unit (``ea_m=True`` is not 1 N/kg)."""
+    what = None
+    if value is None:
+        what = "None"
+    elif isinstance(value, (bool, np.bool_)):
+        what = f"a boolean ({value!r})"
+    elif isinstance(value, (str, bytes)):
+        what = f"a string ({value!r})"
+    elif not isinstance(value, (int, float, np.integer, np.floating)):
+        dtype = getattr(value, "dtype", None)
+        if dtype is None:
+            # Lists and tuples of numbers are fine (JAX converts them); anything
+            # else (dicts, objects, strings inside a list) is refused here.
+            try:
+                dtype = np.asarray(value).dtype
+            except (TypeError, ValueError):
+                what = f"a {type(value).__name__}"
+        if dtype is not None:
+            try:
+                kind = np.dtype(dtype).kind
+            except TypeError:  # e.g. an extended JAX dtype (PRNG keys)
+                kind = "V"
+            if kind == "b":
+                what = "a boolean array"
+            elif kind not in "iuf":
+                what = f"an array of dtype {dtype}"
+    if what is not None:
+        raise ParameterTypeError(
+            f"Params field {name} ({LONG_NAMES[name]}, {UNITS[name]}) must be a real number "
+            f"or an array of real numbers, got {what}"
+        )
+
+
 def _range_text(name: str) -> str:
     lo, hi, inclusive = _RANGES[name]
     left = "[" if inclusive else "("
@@ -124,6 +166,9 @@ class Params:
 
     def __post_init__(self) -> None:
         values = [getattr(self, f) for f in FIELDS]
+        for name, value in zip(FIELDS, values):
+            if not isinstance(value, jax.core.Tracer):
+                _check_type(name, value)
         if all(_is_python_number(v) for v in values):
             check_physical(dict(zip(FIELDS, values)))
 

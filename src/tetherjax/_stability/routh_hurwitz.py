@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from .._equilibrium.steady_state import equilibrium
+from .._model.masking import nan_unless
 from .._model.params import Params
 from .._spectrum.quartic import dimensionless_polynomial
 
@@ -160,8 +161,9 @@ def stability_interval(p: Params) -> StabilityInterval:
     ok = form.valid & real & (form.A < 0) & (form.a3 > 0) & (hi > lo)
     shape = p.shape
     return StabilityInterval(
-        lo=jnp.broadcast_to(jnp.where(ok, lo, jnp.nan), shape),
-        hi=jnp.broadcast_to(jnp.where(ok, hi, jnp.nan), shape),
+        # nan_unless, not where(ok, ., nan): the derivatives of a NaN bound are NaN.
+        lo=jnp.broadcast_to(nan_unless(ok, jnp.where(ok, lo, 0.0), p), shape),
+        hi=jnp.broadcast_to(nan_unless(ok, jnp.where(ok, hi, 0.0), p), shape),
         nonempty=jnp.broadcast_to(ok, shape),
     )
 
