@@ -62,3 +62,13 @@ def test_console_script_exits_nonzero_without_traceback():
         [sys.executable, "-m", "tetherjax", "point", "--ea-m", "abc"], capture_output=True, text=True
     )
     assert bad_flag.returncode == 2 and "Traceback" not in bad_flag.stderr
+
+
+def test_point_reports_the_model_assumption(capsys):
+    """Issue 11: a 6500-km tether is STABLE for the equations but outside the model."""
+    assert main(["point", "--l0", "6.5e6", "--ea-m", "1e6"]) == 0
+    out = capsys.readouterr().out
+    assert "OUTSIDE THE MODEL" in out and "l_s/R = 0.985 > 0.05, VIOLATED" in out
+    assert main(["point", "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)["assumptions"]
+    assert a["hold"] and a["max_l_over_radius"] == 0.05 and 0.015 < a["l_over_radius"] < 0.016

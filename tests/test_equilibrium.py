@@ -76,3 +76,19 @@ def test_stiff_tether_keeps_its_strain_digits():
     p = tj.Params.paper(ea_m=1e7)
     load = 3 * 1.18e-3**2 * 1e5
     assert np.isclose(tj.equilibrium(p).strain, load / (1e7 - load), rtol=1e-15)
+
+
+# --- issue 11: the model's assumption l_s/R <= MAX_TETHER_TO_RADIUS -----------------
+
+
+def test_assumptions_hold_is_the_documented_bound_on_random_points():
+    rng = np.random.default_rng(11)
+    l0 = 10 ** rng.uniform(3, 6.9, 400)  # 1 km .. 8000 km: both sides of the bound
+    p = tj.Params.paper(l0=jnp.asarray(l0), ea_m=jnp.asarray(10 ** rng.uniform(1, 7, 400)))
+    eq = tj.equilibrium(p)
+    expected = np.asarray(eq.valid) & (np.asarray(eq.l) / 6.6e6 <= tj.MAX_TETHER_TO_RADIUS)
+    got = np.asarray(tj.assumptions_hold(p))
+    assert (got == expected).all()
+    assert got.any() and (~got & np.asarray(eq.valid)).any()  # both kinds drawn
+    assert bool(tj.assumptions_hold(tj.Params.paper()))
+    assert not bool(tj.assumptions_hold(tj.Params.paper(l0=6.5e6, ea_m=1e6)))

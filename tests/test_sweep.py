@@ -6,6 +6,7 @@ import subprocess
 import sys
 import tracemalloc
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import xarray as xr
@@ -243,3 +244,16 @@ def test_import_tetherjax_stays_light():
     code = "import sys, tetherjax; print('xarray' in sys.modules, 'matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_sweeps_carry_the_model_assumption_flag():
+    """Issue 11: ``assumptions_ok`` (λ-free) is tj.assumptions_hold at every point."""
+    l0 = np.geomspace(1e4, 6e6, 9)
+    ea = np.geomspace(50.0, 1e7, 5)
+    ds = tj.sweep({"l0": l0, "ea_m": ea, "lam": LAM[:3]}, quiet=True)
+    assert ds.assumptions_ok.dims == ("l0", "ea_m") and ds.assumptions_ok.dtype == bool
+    p = tj.Params.paper(l0=jnp.asarray(l0)[:, None], ea_m=jnp.asarray(ea)[None, :])
+    expected = np.asarray(tj.assumptions_hold(p))
+    np.testing.assert_array_equal(ds.assumptions_ok.values, expected)
+    assert expected.any() and not expected.all()
+    assert "l_s / R <= 0.05" in ds.assumptions_ok.attrs["long_name"]

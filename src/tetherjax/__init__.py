@@ -89,6 +89,12 @@ from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
+# --- hardening (issue 11): model assumptions, store verification ---
+from ._equilibrium.steady_state import MAX_TETHER_TO_RADIUS as MAX_TETHER_TO_RADIUS  # noqa: E402
+from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # noqa: E402
+from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E402
+# --- end hardening ---
+
 try:
     __version__ = _metadata.version("tetherjax")
 except _metadata.PackageNotFoundError:  # running from a source tree without install

@@ -90,7 +90,7 @@ def run_point(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .main import params_from_args
-    from .._equilibrium.steady_state import equilibrium
+    from .._equilibrium.steady_state import MAX_TETHER_TO_RADIUS, equilibrium
     from .._spectrum.quartic import eigenvalues
     from .._stability.routh_hurwitz import is_stable, lambda_crit, lambda_crit_approx
 
@@ -116,6 +116,11 @@ def run_point(args: argparse.Namespace) -> int:
         "stable": bool(stable),
         "lambda_crit": float(lam_star),
         "lambda_crit_approx": float(lam_approx),
+        "assumptions": {
+            "l_over_radius": float(eq.l) / float(p.radius),
+            "max_l_over_radius": MAX_TETHER_TO_RADIUS,
+            "hold": bool(float(eq.l) / float(p.radius) <= MAX_TETHER_TO_RADIUS),
+        },
     }
     if args.json:
         print(json.dumps(json_safe(result), indent=2))
@@ -128,7 +133,16 @@ def run_point(args: argparse.Namespace) -> int:
     for v in vals:
         print(f"  {v.real: .6e} {v.imag:+.6e}i")
     verdict = "STABLE" if result["stable"] else "UNSTABLE"
+    a = result["assumptions"]
+    if not a["hold"]:
+        verdict += " of the equations, but OUTSIDE THE MODEL (see below)"
     print(f"Growth rate: {growth:.6e} 1/s -> {verdict} (exact Routh-Hurwitz)")
     print(f"Critical λ: exact λ* = {result['lambda_crit']:.6e} 1/m, "
           f"Eq. (21) {result['lambda_crit_approx']:.6e} 1/m (λ = {float(p.lam):.6e})")
+    state = "holds" if a["hold"] else (
+        "VIOLATED: the Note linearises gravity in X/R, Z/R (Eq. (9)); "
+        "the equations no longer describe this system"
+    )
+    print(f"Model assumption: l_s/R = {a['l_over_radius']:.3g} "
+          f"{'<=' if a['hold'] else '>'} {a['max_l_over_radius']:g}, {state}")
     return 0

@@ -31,6 +31,16 @@ class Equilibrium(NamedTuple):
     valid: jax.Array
 
 
+MAX_TETHER_TO_RADIUS = 0.05
+"""The model's assumption, checked by :func:`assumptions_hold`: the stretched tether
+l_s is at most this fraction of the orbit radius R.  The Note linearises gravity in
+X/R and Z/R (Eq. (9)); the first neglected term of the expansion of the gravity
+gradient is about (3/2) l_s/R of the kept ones, 7.5 % at this bound (the Note's
+example has l_s/R = 0.015).  Beyond it the equations are solved exactly as written
+but no longer describe the tethered system (``point --l0 6.5e6`` would put the
+subsatellite 100 km from the Earth's centre)."""
+
+
 @jax.jit
 def inputs_valid(p: Params) -> jax.Array:
     """Pointwise check that each field is finite and inside its own range and Ω < ω
@@ -98,3 +108,18 @@ def equilibrium(p: Params) -> Equilibrium:
         strain=jnp.where(ok, strain, nan),
         valid=ok,
     )
+
+
+@jax.jit
+def assumptions_hold(p: Params) -> jax.Array:
+    """True where a steady state exists (``equilibrium(p).valid``) *and* the Note's
+    model applies to it: the stretched tether is short against the orbit radius,
+    l_s / R <= :data:`MAX_TETHER_TO_RADIUS` (Eq. (9): gravity linearised in X/R, Z/R).
+
+    ``valid`` says that the equations have a (finite, physical) steady state and every
+    kernel's answer is that of the equations; ``assumptions_hold`` says in addition
+    that the equations are a fair model of the system.  Sweeps carry it as the
+    ``assumptions_ok`` variable and ``tetherjax point`` reports it."""
+    p = p.broadcast()
+    eq = equilibrium(p)
+    return eq.valid & (eq.l <= MAX_TETHER_TO_RADIUS * p.radius)

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._equilibrium.steady_state import equilibrium
+from .._equilibrium.steady_state import MAX_TETHER_TO_RADIUS, assumptions_hold, equilibrium
 from .._model.params import _RANGES, FIELDS, LONG_NAMES, PAPER, UNITS, ParameterError, Params, _range_text
 from .._spectrum.quartic import least_stable_mode
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
@@ -51,6 +51,11 @@ QUANTITY_META: dict[str, tuple[str | None, str]] = {
         "exactly stable: Routh-Hurwitz on the characteristic polynomial of Eqs. (15)-(16)",
     ),
     "valid": (None, "a steady state exists (Eqs. (10)-(13)) and every input is physical"),
+    "assumptions_ok": (
+        None,
+        f"valid and the model applies: l_s / R <= {MAX_TETHER_TO_RADIUS:g} "
+        "(gravity linearised, Eq. (9))",
+    ),
     "lambda_crit": (
         "1/m",
         "exact critical density gradient λ* (largest root of the Hurwitz determinant Δ3)",
@@ -70,7 +75,7 @@ QUANTITIES: tuple[str, ...] = tuple(QUANTITY_META)
 """Data variables a sweep can compute (``valid`` is always included)."""
 
 LAMBDA_FREE: frozenset[str] = frozenset(
-    {"lambda_crit", "lambda_crit_approx", "X", "Z", "l", "tension_m", "strain"}
+    {"lambda_crit", "lambda_crit_approx", "X", "Z", "l", "tension_m", "strain", "assumptions_ok"}
 )
 """Quantities that do not depend on λ: in a sweep over λ they have no λ dimension."""
 
@@ -195,6 +200,8 @@ def _sweep_chunk(
     for name in _EQUILIBRIUM_FIELDS:
         if name in wanted:
             outer[name] = getattr(eq, name)[..., 0]
+    if "assumptions_ok" in wanted:
+        outer["assumptions_ok"] = assumptions_hold(p_outer)[..., 0]
     if "lambda_crit" in wanted:
         outer["lambda_crit"] = lambda_crit(p_outer)[..., 0]
     if "lambda_crit_approx" in wanted:
