@@ -9,6 +9,13 @@ by the sweep kernel on its own slice of the axes, padded to the full block shape
 the grid's edges (so there is one compiled program), and D blocks go out at a time,
 one per local device (:class:`tetherjax._sweep.engine._Kernel`).
 
+Verification (issue 11).  A marker also records the CRC-32 of every chunk file its
+block wrote and a digest of itself (:mod:`tetherjax._sweep.integrity`); a run that
+resumes a store checks every marked block against its files and computes the bad
+ones again, and :func:`verify_store` (``tetherjax verify PATH``) reports them.  One
+writer at a time: a run on one machine holds the lock ``PATH.lock``
+(:mod:`tetherjax._sweep.lock`), so a second one waits, then finds the work done.
+
 Crash safety (the marker protocol).  ``PATH/.tetherjax/done/<block index>`` says
 that every chunk of that block is written: it is created *after* the block's data,
 by writing a temporary file and renaming it with :func:`os.replace`, which is atomic.
@@ -16,7 +23,9 @@ A run started again with the same sweep counts only marked blocks as done and
 computes the others again, overwriting whatever a killed run left half-written
 (each Zarr chunk belongs to exactly one block, so no other block is touched).  The
 store itself is created in ``PATH.creating`` and renamed to ``PATH`` once its
-metadata are complete.  This protects against the process dying (SIGKILL, a
+metadata are complete.  (Since issue 11 the temporary folder has a unique name,
+``.NAME.creating-PID-XXXXXXXX`` beside PATH, so that no folder that tetherjax did not make is
+ever removed.)  This protects against the process dying (SIGKILL, a
 scheduler's time limit, a crash); it does not fsync, so a power cut of the machine
 can lose pages the operating system had not yet written.
 
@@ -48,7 +57,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._model.params import LONG_NAMES, UNITS
+from . import integrity
 from .engine import (
+    LAMBDA_FREE,
     _MODE_FIELDS,
     QUANTITIES,
     QUANTITY_META,
@@ -128,7 +139,7 @@ def _differences(old: dict, new: dict) -> str:
                     def text(x):
                         if x is None:
                             return "not swept"
-                        return f"{x['size']} values {x['first']:.6g} .. {x['last']:.6g}"
+                        return f"{x['size']} values {x['first']!r} .. {x['last']!r}"
                     parts.append(f"axis {n}: store has {text(a.get(n))}, this sweep {text(b.get(n))}")
         else:
             parts.append(f"{key}: store has {a}, this sweep {b}")
@@ -197,10 +208,43 @@ def _create(
 ) -> None:
     """Create the empty store (Zarr format 2, consolidated metadata) in
     ``PATH.creating``, then rename it to PATH: a killed creation leaves no store."""
+    import tempfile
+
     zarr = _import_zarr()
-    tmp = path.with_name(path.name + ".creating")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    _remove_stale_creations(path)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.creating-{os.getpid()}-"))
+    try:
+        _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs)
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)  # our own, uniquely named folder
+        raise
+
+
+def _remove_stale_creations(path: Path) -> None:
+    """Remove the temporary folders of creations of ``path`` killed before their
+    rename: only folders named ``.NAME.creating-PID-XXXXXXXX`` (the name
+    :func:`tempfile.mkdtemp` gave them here) whose process no longer exists."""
+    for tmp in path.parent.glob(f".{path.name}.creating-*-*"):
+        try:
+            pid = int(tmp.name[len(f".{path.name}.creating-"):].split("-")[0])
+        except ValueError:
+            continue
+        if not _alive(pid):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs) -> None:
     group = zarr.open_group(str(tmp), mode="w", zarr_format=2, attributes=attrs)
     for n, values in axes.items():
         coord = group.create_array(
@@ -225,7 +269,6 @@ def _create(
         )
     zarr.consolidate_metadata(str(tmp))
     (tmp / DONE).mkdir(parents=True)
-    os.rename(tmp, path)
 
 
 def _read_attrs(path: Path) -> dict[str, Any]:
@@ -252,21 +295,139 @@ def _open_existing(path: Path, spec: dict, fp: str) -> tuple[int, ...]:
 
 
 def _done(path: Path) -> dict[int, dict[str, int]]:
-    """The marked blocks and their counts (points, valid, stable)."""
+    """The blocks whose markers parse (counts as written; not verified against the
+    chunks: see :func:`_verified`).  Stray and unparseable markers are left out."""
+    blocks, _, _ = _layout(path)
+    markers, _ = integrity.scan_markers(path / DONE, blocks.n)
     out = {}
-    for entry in os.scandir(path / DONE):
-        if entry.name.isdigit():
-            with open(entry.path, encoding="utf-8") as f:
-                out[int(entry.name)] = json.load(f)
+    for i, file in markers.items():
+        try:
+            out[i] = integrity.parse_marker(file)
+        except integrity.MarkerError:
+            continue
     return out
 
 
-def _mark_done(path: Path, index: int, counts: dict[str, int]) -> None:
-    """Create block ``index``'s completion marker atomically (write, then rename)."""
+def _layout(path: Path) -> tuple[_Blocks, tuple[str, ...], tuple[str, ...]]:
+    """The store's blocks and its λ-dependent and λ-free variables, from its attributes."""
+    attrs = _read_attrs(path)
+    if "tetherjax_fingerprint" not in attrs:
+        raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
+    spec = json.loads(attrs["tetherjax_spec"])
+    dims = tuple(spec["dims"])
+    sizes = tuple(spec["axes"][n]["size"] for n in dims)
+    blocks = _Blocks(dims, sizes, tuple(int(b) for b in attrs["tetherjax_block_shape"]))
+    wanted = set(spec["quantities"])
+    lam_swept = "lam" in dims
+    chosen = [q for q in QUANTITIES if q in wanted]
+    full = tuple(q for q in chosen if q not in LAMBDA_FREE or not lam_swept)
+    outer = tuple(q for q in chosen if q in LAMBDA_FREE and lam_swept)
+    return blocks, full, outer
+
+
+def _verified(path: Path) -> tuple[dict[int, dict], dict[int, str], dict[str, str]]:
+    """Check every marked block against its chunk files: returns the good blocks
+    (index: marker), the bad ones (index: why) and the stray entries (name: why)."""
+    blocks, full, outer = _layout(path)
+    markers, stray = integrity.scan_markers(path / DONE, blocks.n)
+    good, bad = {}, {}
+    for i, file in sorted(markers.items()):
+        try:
+            data = integrity.parse_marker(file)
+        except integrity.MarkerError as exc:
+            bad[i] = str(exc)
+            continue
+        why = integrity.check_block(path, blocks, i, full, outer, data)
+        if why is None:
+            good[i] = data
+        else:
+            bad[i] = why
+    return good, bad, stray
+
+
+def _discard(path: Path, blocks: _Blocks, index: int, full, outer) -> None:
+    """Remove a bad block's marker and chunk files (all inside the store), so that it
+    is computed again from nothing."""
+    import contextlib
+
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path / DONE / str(index))
+    for key in integrity.chunk_keys(blocks, index, full, outer):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path / key)
+
+
+def _mark_done(path: Path, index: int, counts: dict) -> None:
+    """Create block ``index``'s completion marker atomically (write, then rename).
+    ``counts`` holds the block's counts and ``chunks``, its chunk files' CRCs."""
     folder = path / DONE
     tmp = folder / f".{index}.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(counts), encoding="utf-8")
+    counts = dict(counts)
+    chunks = counts.pop("chunks")
+    tmp.write_text(integrity.marker_text(counts, chunks), encoding="utf-8")
     os.replace(tmp, folder / str(index))
+
+
+@dataclasses.dataclass(frozen=True)
+class StoreVerification:
+    """What :func:`verify_store` found.
+
+    Attributes:
+        path: the store.
+        n_blocks: blocks of the grid.
+        good: indices of the blocks whose marker and chunk files are intact.
+        bad: ``{index: why}`` for the marked blocks that fail (a missing or damaged
+            chunk, an edited or unparseable marker, which it names).
+        missing: indices of the blocks without a marker (not computed yet).
+        stray: ``{name: why}`` for entries of the marker folder that are not markers
+            of this store's blocks (ignored by every run).
+    """
+
+    path: Path
+    n_blocks: int
+    good: tuple[int, ...]
+    bad: dict[int, str]
+    missing: tuple[int, ...]
+    stray: dict[str, str]
+
+    @property
+    def ok(self) -> bool:
+        """True if no marked block is bad (the store may still be incomplete)."""
+        return not self.bad
+
+    @property
+    def complete(self) -> bool:
+        """True if every block is marked and intact."""
+        return len(self.good) == self.n_blocks
+
+    def text(self) -> str:
+        state = "complete" if self.complete else f"{len(self.missing):,} not computed yet"
+        lines = [
+            f"{self.path}: {len(self.good):,} of {self.n_blocks:,} blocks verified, "
+            f"{len(self.bad):,} bad, {state}"
+        ]
+        lines += [f"  bad block {i}: {why}" for i, why in sorted(self.bad.items())]
+        lines += [f"  ignored {self.path / DONE / name}: {why}" for name, why in sorted(self.stray.items())]
+        if self.bad:
+            lines.append("  run the same sweep again to compute the bad blocks again")
+        return "\n".join(lines)
+
+
+def verify_store(path: str | os.PathLike[str]) -> StoreVerification:
+    """Check a sweep store against the checksums its blocks recorded: every marked
+    block's chunk files must be present (or absent, where Zarr wrote none) with the
+    recorded CRC-32, and its marker parse, match its digest and hold possible counts.
+
+    Returns a :class:`StoreVerification` naming the bad blocks and why; the store is
+    not changed (a resumed sweep computes the bad blocks again).  Raises
+    :class:`StoreMismatchError` if PATH is not a tetherjax sweep store."""
+    path = Path(path)
+    if not (path / DONE).is_dir():
+        raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
+    blocks, _, _ = _layout(path)
+    good, bad, stray = _verified(path)
+    missing = tuple(i for i in range(blocks.n) if i not in good and i not in bad)
+    return StoreVerification(path, blocks.n, tuple(sorted(good)), bad, missing, stray)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,18 +454,14 @@ def points_done_by(path: str | os.PathLike[str], index: int, count: int) -> int:
 
 
 def store_status(path: str | os.PathLike[str]) -> StoreStatus:
-    """Read a store's progress from its markers (without reading its data)."""
+    """Read a store's progress from its markers (without reading its data; stray
+    and unparseable markers do not count, :func:`verify_store` checks the data)."""
     path = Path(path)
-    attrs = _read_attrs(path)
-    if "tetherjax_fingerprint" not in attrs:
-        raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
-    spec = json.loads(attrs["tetherjax_spec"])
-    sizes = tuple(spec["axes"][n]["size"] for n in spec["dims"])
-    blocks = _Blocks(tuple(spec["dims"]), sizes, tuple(attrs["tetherjax_block_shape"]))
+    blocks, full, outer = _layout(path)
     done = _done(path).values()
-    stable = None if "stable" not in spec["quantities"] else sum(c["stable"] for c in done)
+    stable = None if "stable" not in full + outer else sum(c["stable"] for c in done)
     return StoreStatus(
-        path, blocks.n, len(done), math.prod(sizes), sum(c["points"] for c in done),
+        path, blocks.n, len(done), math.prod(blocks.sizes), sum(c["points"] for c in done),
         sum(c["valid"] for c in done), stable,
     )
 
@@ -347,6 +504,8 @@ def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out)
     counts = {"points": int(data["valid"].size), "valid": int(np.count_nonzero(data["valid"]))}
     if "stable" in data:
         counts["stable"] = int(np.count_nonzero(data["stable"]))
+    keys = integrity.chunk_keys(blocks, index, full_out, outer_out if first_lam else ())
+    counts["chunks"] = integrity.record(Path(arrays["valid"].store.root), keys)
     return counts
 
 
@@ -396,18 +555,52 @@ def sweep_to_store(
 ) -> "xr.Dataset":
     """The body of ``tetherjax.sweep(..., store=PATH)`` (checked arguments): compute
     this process's unmarked blocks into the store, return it opened lazily."""
+    import contextlib
+
     import xarray as xr
+
+    from .lock import store_lock
+    from .sharding import process_info
+
+    path = Path(store)
+    _import_zarr()
+    index, count = process_info()
+    # One writer at a time on one machine (a multi-host run splits the blocks instead).
+    lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
+    with lock:
+        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices)
+    return xr.open_zarr(str(path), consolidated=True)
+
+
+def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices) -> None:
+    import sys
 
     from .sharding import process_info, resolve_devices
 
-    path = Path(store)
     zarr = _import_zarr()
     blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}))
     index, count = process_info()
-    done = _done(path)
+    done, bad, _ = _verified(path)
+    if bad:
+        _, full, outer = _layout(path)
+        for i in bad:
+            if i % count == index:
+                _discard(path, blocks, i, full, outer)
+        if not quiet:
+            first = min(bad)
+            print(
+                f"tetherjax: {len(bad):,} of {len(bad) + len(done):,} marked blocks of {path} "
+                f"failed verification and are computed again (block {first}: {bad[first]})",
+                file=sys.stderr, flush=True,
+            )
     mine = [i for i in range(blocks.n) if i % count == index]
     todo = [i for i in mine if i not in done]
     if todo:
+        # Whatever a killed run left of these blocks goes first: Zarr then writes
+        # every chunk from nothing, never merging into a torn one.
+        _, full_names, outer_names = _layout(path)
+        for i in todo:
+            _discard(path, blocks, i, full_names, outer_names)
         devices = resolve_devices(devices)
         block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
         # One kernel call computes a whole block: m = every tile of the block.
@@ -440,7 +633,6 @@ def sweep_to_store(
                 bar.update(write(*pending))
                 pending = following
             bar.update(write(*pending))
-    return xr.open_zarr(str(path), consolidated=True)
 
 
 # --------------------------------------------------------------------------- dry run
