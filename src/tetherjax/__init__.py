@@ -93,6 +93,8 @@ from ._physics.system import params_from_system as params_from_system  # noqa: E
 from ._equilibrium.steady_state import MAX_TETHER_TO_RADIUS as MAX_TETHER_TO_RADIUS  # noqa: E402
 from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # noqa: E402
 from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E402
+from ._sweep.store import StoreVerification as StoreVerification  # noqa: E402
+from ._sweep.store import verify_store as verify_store  # noqa: E402
 # --- end hardening ---
 
 try:

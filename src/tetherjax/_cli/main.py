@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "tetherjax._cli.boundary",  # boundary
     "tetherjax._cli.sweep",  # sweep
     "tetherjax._cli.simulate",  # simulate
+    "tetherjax._cli.verify",  # verify (issue 11)
 )
 
 
@@ -110,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _enable_compilation_cache()
+    previous = _handle_sigterm()
     try:
         result = args.func(args)
     except BrokenPipeError:  # output piped into `head` and closed: not an error
@@ -118,10 +120,51 @@ def main(argv: list[str] | None = None) -> int:
     except (CLIError, ParameterError, ValueError, FileNotFoundError, OSError) as exc:
         print(f"tetherjax {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("tetherjax: interrupted", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, Terminated) as exc:
+        # Everything written so far is consistent (markers and outputs are renamed
+        # into place): a store sweep resumes where it stopped.
+        _quiet_asyncio()
+        terminated = isinstance(exc, Terminated)
+        what = "terminated (SIGTERM)" if terminated else "interrupted"
+        hint = "; run the same command again to resume the store" if getattr(args, "store", None) else ""
+        print(f"tetherjax {args.command}: {what}{hint}", file=sys.stderr)
+        return 143 if terminated else 130
+    finally:
+        _restore_sigterm(previous)
     return int(result or 0)
+
+
+class Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that it unwinds like Ctrl-C."""
+
+
+def _handle_sigterm():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def raise_terminated(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, raise_terminated)
+
+
+def _restore_sigterm(previous) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _quiet_asyncio() -> None:
+    """Zarr runs its I/O on an asyncio loop in a thread; interrupted, its pending
+    tasks are destroyed at exit with "Task was destroyed but it is pending!" on the
+    asyncio logger.  After an interruption that is noise: silence it."""
+    import logging
+
+    logging.getLogger("asyncio").setLevel(logging.CRITICAL + 1)
 
 
 if __name__ == "__main__":  # pragma: no cover
