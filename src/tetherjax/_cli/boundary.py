@@ -45,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="upper end of the bracket (unit of NAME)")  # fmt: skip
     parser.add_argument(
         "--samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
-        help=f"grid points on which crossings are counted (default {DEFAULT_SAMPLES})",
+        help=f"grid points on which crossings are counted (default {DEFAULT_SAMPLES}, "
+        "at most 1,000,000)",
     )  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_param_args(parser)
@@ -54,6 +55,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _unit_ratio(num: str, den: str) -> str:
     return f"({num})/({den})"
+
+
+MAX_SAMPLES = 10**6
+"""Most ``--samples`` the command takes (a second or two); more is refused at once
+rather than run for minutes without a word (10^8 samples take 2 min 40 s)."""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -68,6 +74,12 @@ def run(args: argparse.Namespace) -> int:
     lo, hi = float(args.lo), float(args.hi)
     if args.samples < 2:
         raise CLIError(f"--samples = {args.samples} must be at least 2")
+    if args.samples > MAX_SAMPLES:
+        raise CLIError(
+            f"--samples = {args.samples:,} is above the limit of {MAX_SAMPLES:,} (the count "
+            "takes about 2 µs per sample, and one sample per cell already resolves folds "
+            "1e-6 of the bracket wide); use tetherjax.find_boundary from Python for more"
+        )
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise CLIError(f"bad bracket for {name}: need finite --lo < --hi, got {lo!r}, {hi!r}")
     others = {f: float(getattr(args, f, PAPER[f])) for f in FIELDS if f != name}

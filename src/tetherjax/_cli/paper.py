@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 
 def register(sub) -> None:
@@ -16,7 +17,9 @@ def register(sub) -> None:
         description="Print the Note's steady state, Eq. (21), the exact λ* and Table 1 "
         "beside the printed values, and write Fig. 2 as a PNG.",
     )
-    paper.add_argument("-o", "--out", default="results", help="folder for the PNG (default results/)")
+    paper.add_argument("-o", "--output", dest="out", default="results", metavar="DIR",
+                       help="folder for the PNG (default results/; an existing PNG is replaced)")
+    paper.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
     paper.add_argument("--json", action="store_true", help="print the comparison as JSON")
     paper.set_defaults(func=run_paper)
 
@@ -50,10 +53,12 @@ def run_paper(args: argparse.Namespace) -> int:
     from .._paper.figures import plot_unstable_mode
     from .._paper.reproduction import steady_state_rows, summary_values, table1_rows
 
+    from .._sweep.file import _writable_folder
+
+    _writable_folder(Path(args.out), "-o/--output")  # before anything is printed
     steady = steady_state_rows()
     table = table1_rows()
     summary = summary_values()
-    from pathlib import Path
 
     png = plot_unstable_mode(Path(args.out) / "paper_fig2.png")
     if args.json:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from pathlib import Path
+import sys
 
 from .main import CLIError, add_param_args, params_from_args
 
@@ -29,8 +31,9 @@ def register(subparsers) -> None:
     run_group = parser.add_argument_group("the run")
     run_group.add_argument("--orbits", type=float, default=10.0,
                            help="duration in orbits 2π/ω (default 10)")
-    run_group.add_argument("-o", "--output", required=True, metavar="DIR",
-                           help="folder for trajectory.nc, locus.png, amplitude.png")
+    run_group.add_argument("-o", "--output", default="results", metavar="DIR",
+                           help="folder for trajectory.nc, locus.png, amplitude.png "
+                           "(default results/; existing files are replaced)")
     run_group.add_argument("--mode", default="least_stable", choices=MODE_CHOICES,
                            help="eigenmode to start on (default: the least stable); "
                            "0, 1: fast pair, 2, 3: slow pair")
@@ -46,7 +49,9 @@ def register(subparsers) -> None:
     run_group.add_argument("--atol", type=float, default=None, metavar="M",
                            help="absolute tolerance on the position deviation (m; "
                            "default rtol times the initial deviation)")
-    run_group.add_argument("--solver", default="tsit5", choices=("tsit5", "dopri5", "dopri8"))
+    run_group.add_argument("--solver", default="tsit5", choices=("tsit5", "dopri5", "dopri8"),
+                           help="explicit Runge-Kutta method of diffrax: tsit5 (default), "
+                           "dopri5 or dopri8 (8th order, for tight tolerances)")
     run_group.add_argument("--fit-max-amplitude", type=float, default=None, metavar="M",
                            help="fit the growth rate on amplitudes up to this (m; default "
                            "max(100 m, 3 x the initial amplitude))")
@@ -112,7 +117,10 @@ def _write_dataset(path, p, sol, dep, linear_dev, summary) -> None:
     attrs.update({k: v for k, v in summary.items()})
     attrs["model"] = "Onoda & Watanabe, Eqs. (1)-(8); tetherjax.simulate"
     ds = xr.Dataset(data, coords={"time": time}, attrs=attrs)
-    ds.to_netcdf(path)
+    from .._output.atomic import atomic_output
+
+    with atomic_output(path) as tmp:
+        ds.to_netcdf(tmp)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -138,7 +146,12 @@ def run(args: argparse.Namespace) -> int:
     from .._simulate.plots import plot_amplitude, plot_locus
     from .._spectrum.quartic import eigenmodes
 
+    from .._sweep.file import _writable_folder
+
+    _writable_folder(Path(args.output), "-o/--output")  # before the run, not after
     os.makedirs(args.output, exist_ok=True)
+    # diffrax's bar redraws hundreds of frames: only on a terminal, never into a log.
+    show = not args.quiet and sys.stderr.isatty()
     mode = args.mode if not args.mode.isdigit() else int(args.mode)
     eq = equilibrium(p)
     orbit = 2.0 * math.pi / p.omega
@@ -151,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         y0 = initial_from_mode(p, mode, args.amplitude)
         start = f"mode {args.mode!r}, semi-major axis {args.amplitude:g} m"
     kw = dict(num_points=points, solver=args.solver)
-    sol = simulate(p, y0, t_final, rtol=args.rtol, atol=args.atol, progress=not args.quiet, **kw)
+    sol = simulate(p, y0, t_final, rtol=args.rtol, atol=args.atol, progress=show, **kw)
     if not bool(sol.valid):
         raise CLIError("the initial state is not finite or no steady state exists")
 
@@ -197,13 +210,23 @@ def run(args: argparse.Namespace) -> int:
         f"amplitudes <= {fit_max:.4g} m, {int(fit.count)} samples) = {rate_text} 1/s "
         f"(relative difference {rel:.2g})"
     )
-    if math.isfinite(dep.t_rate):
+    empty = not (a0 > 0) or not np.any(dev0)
+    if empty:
+        lines.append("  the run starts at the steady state (zero offset, no mode amplitude): "
+                     "nothing moves, so there is no growth to compare with the linear one")
+    elif math.isfinite(dep.t_rate):
         lines.append(
             f"  linear picture breaks (local growth rate off by > 10 %) at mode amplitude ~"
             f"{dep.amplitude_rate:.4g} m (t = {dep.t_rate:.6g} s, {dep.t_rate / orbit:.2f} orbits)"
         )
     elif dep.linear_rate == 0:
         lines.append("  neutral mode (Re s = 0): no relative growth rate to compare")
+    elif not bool(sol.successful):
+        lines.append(
+            f"  the local growth rate stays within 10 % of the linear one up to t = "
+            f"{float(sol.t_end):.6g} s ({float(sol.t_end) / orbit:.2f} orbits), where the run "
+            "stopped early: no verdict on the rest of the requested time"
+        )
     else:
         lines.append("  the local growth rate stays within 10 % of the linear one over the run")
     if math.isfinite(dep.t_ratio):
@@ -215,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_check:
         tight = simulate(p, y0, t_final, rtol=args.rtol / 100,
                          atol=None if args.atol is None else args.atol / 100,
-                         progress=not args.quiet, **kw)
+                         progress=show, **kw)
         check = float(tolerance_check(sol, tight))
         lines.append(
             f"  integration check: rerun at 100x tighter tolerances differs by {check:.2g} "

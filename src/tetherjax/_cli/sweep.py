@@ -30,8 +30,12 @@ def register(subparsers) -> None:
         "file", metavar="FILE.toml", help="sweep file, e.g. sweeps/paper-lambda-ea.toml"
     )
     parser.add_argument(
-        "-o", "--out-dir", default="results", metavar="DIR", help="output folder (default: results/)"
+        "-o", "--output", dest="out_dir", default="results", metavar="DIR",
+        help="output folder for NAME.nc and NAME.png (default: results/); existing files "
+        "of the same name are replaced (atomically, once the new ones are complete) and "
+        "the summary says so",
     )
+    parser.add_argument("--out-dir", dest="out_dir", help=argparse.SUPPRESS)  # old spelling
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     parser.add_argument(
         "--chunk-size",

@@ -12,6 +12,8 @@ Every artist that carries data has a ``gid`` naming it (``"quantity"``, ``"inval
 
 from __future__ import annotations
 
+import os
+
 import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -337,8 +339,21 @@ def plot_map(
             handles=handles, loc="outside lower center", ncol=ncol, fontsize=9, frameon=False
         )
     fig.suptitle(title or _default_title(ds, quantity, sliced, panel_dim), fontsize=11)
+    if "valid" in ds and not bool(ds["valid"].any()):
+        # Nothing to draw but the grey: say so in words, on every panel.
+        for ax in fig.axes:
+            if ax.get_label() != "<colorbar>":
+                ax.text(0.5, 0.5, "no steady state anywhere in this sweep\n(every point is invalid)",
+                        transform=ax.transAxes, ha="center", va="center", fontsize=10,
+                        bbox={"facecolor": "white", "alpha": 0.8}, gid="no_steady_state")
     if path is not None:
-        fig.savefig(path, dpi=dpi)
+        from .atomic import atomic_output
+
+        if not isinstance(path, (str, os.PathLike)):  # a file object: written directly
+            fig.savefig(path, dpi=dpi)
+        else:
+            with atomic_output(path) as tmp:
+                fig.savefig(tmp, dpi=dpi)
     return fig
 
 
@@ -408,7 +423,8 @@ def _line_panel(ax, view, x, quantity, values, valid, xlog) -> None:
     ax.plot(xs, np.where(valid, values, np.nan), color="k", lw=1.8, gid="quantity")
     if quantity == "growth_rate":
         ax.axhline(0.0, color="0.4", lw=0.8)
-        top = float(np.nanmax(np.abs(values))) or 1.0
+        finite = np.abs(np.asarray(values, dtype=float))[np.isfinite(values)]
+        top = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
         ax.set_yscale("symlog", linthresh=10 ** (math.floor(math.log10(top)) - 3))
     if (~valid).any():
         edges = _edges(xs, xlog)

@@ -653,8 +653,10 @@ def plot(spec: Spec, ds, path: Path) -> Path:
         fig = _plot_lines(Figure, spec, ds)
     else:
         fig = _plot_map(Figure, spec, ds)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    from .._output.atomic import atomic_output
+
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     return path
 
 

@@ -9,6 +9,8 @@ functions take plain NumPy arrays so that what a picture shows can be tested.
 
 from __future__ import annotations
 
+import os
+
 import math
 
 import numpy as np
@@ -106,7 +108,13 @@ def plot_locus(ts, deviation, linear, *, omega: float, t_window: float = math.na
         fontsize=10,
     )
     if path is not None:
-        fig.savefig(path, dpi=120)
+        from .._output.atomic import atomic_output
+
+        if not isinstance(path, (str, os.PathLike)):  # a file object: written directly
+            fig.savefig(path, dpi=120)
+        else:
+            with atomic_output(path) as tmp:
+                fig.savefig(tmp, dpi=120)
     return fig
 
 
@@ -187,5 +195,11 @@ def plot_amplitude(
         fontsize=10,
     )
     if path is not None:
-        fig.savefig(path, dpi=120)
+        from .._output.atomic import atomic_output
+
+        if not isinstance(path, (str, os.PathLike)):  # a file object: written directly
+            fig.savefig(path, dpi=120)
+        else:
+            with atomic_output(path) as tmp:
+                fig.savefig(tmp, dpi=120)
     return fig

@@ -549,19 +549,23 @@ def _copy_out(
 
 
 def _progress(total: int, quiet: bool, n_devices: int, initial: int = 0):
-    """The progress bar: points done, points/s and the time left, over all devices."""
+    """The progress bar: points done (computed and, for a store, written), points/s
+    and the time left, over all devices; on a terminal only (never into a log), and
+    left on screen at the end, so that a finished sweep shows what it did."""
+    import sys
+
     from tqdm.auto import tqdm
 
     where = f" on {n_devices} devices" if n_devices > 1 else ""
     return tqdm(
         total=total,
         initial=initial,
-        disable=quiet,
-        delay=1.0,  # only sweeps longer than a second show a bar
+        disable=quiet or not sys.stderr.isatty(),
+        delay=0.5,  # sweeps shorter than half a second show no bar
         unit="pt",
         unit_scale=True,
         desc="sweep" + where,
-        leave=False,
+        leave=True,
     )
 
 

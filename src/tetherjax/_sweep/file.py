@@ -29,6 +29,7 @@ import dataclasses
 import math
 import os
 import re
+import sys
 import time
 import tomllib
 from collections.abc import Mapping
@@ -50,6 +51,15 @@ PLOT_KEYS = ("x", "y", "quantity", "slice", "panels")
 SPACINGS = ("linear", "log")
 DELEGATE_TABLES = ("system", "atmosphere")
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+MAX_AXIS_SIZE = 10**8
+"""Most values on one axis (800 MB as float64): more is refused before it is built."""
+
+MAX_GRID_POINTS = 10**13
+"""Most grid points of a sweep (a store of 10^13 points has some 10^7 blocks); more is
+refused while the file is read.  In-memory sweeps must also fit the memory
+available, see :func:`check_destinations_and_memory`."""
 
 
 class SweepFileError(ValueError):
@@ -100,19 +110,34 @@ class SweepRun:
     store: Path | None = None  # the Zarr store, when the results went there (no NetCDF)
     devices: int = 1
     points_computed: int | None = None  # by this run (a resumed store had the rest)
+    replaced: tuple[Path, ...] = ()  # output files that existed and were replaced
+    write_seconds: float | None = None  # writing NetCDF and drawing the map, after the sweep
 
 
 # --------------------------------------------------------------------------- reading
 
 
 def read_sweep_toml(path: str | Path) -> tuple[str, dict[str, Any]]:
-    """The file's text and its parsed TOML; a syntax error becomes SweepFileError."""
+    """The file's text and its parsed TOML; a file that is not UTF-8, not TOML or
+    nested too deeply becomes a SweepFileError naming the file."""
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SweepFileError(
+            f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
+            "sweep files are TOML, which is UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepFileError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SweepFileError(
+            f"{path}: values nested too deeply to read (arrays or inline tables inside "
+            "each other hundreds of levels deep); no sweep file needs that"
+        ) from None
     return text, data
 
 
@@ -218,6 +243,7 @@ def _parse_axis(c: _Checker, name: str, table: Any) -> tuple[np.ndarray, str]:
                 )
         if spacing == "log" and np.any(values <= 0):
             raise c.error(f"{key}.values", 'spacing = "log" needs positive values')
+        _check_range(c, name, values, f"{key}.values")
         return values, spacing or ""
     missing = [k for k in ("start", "stop", "num") if k not in table]
     if missing:
@@ -231,6 +257,11 @@ def _parse_axis(c: _Checker, name: str, table: Any) -> tuple[np.ndarray, str]:
         raise c.error(f"{key}.num", f"must be an integer >= 1, got {_kind(num)}")
     if num < 1:
         raise c.error(f"{key}.num", f"must be an integer >= 1, got {num}")
+    if num > MAX_AXIS_SIZE:
+        raise c.error(
+            f"{key}.num", f"{num:,} values: an axis holds at most {MAX_AXIS_SIZE:,} values "
+            f"(the grid is their product; at most {MAX_GRID_POINTS:,} points)"
+        )
     if num > 1 and start == stop:
         raise c.error(
             key,
@@ -248,7 +279,26 @@ def _parse_axis(c: _Checker, name: str, table: Any) -> tuple[np.ndarray, str]:
         values = np.geomspace(start, stop, num)
     else:
         values = np.linspace(start, stop, num)
+    _check_range(c, name, np.array([start, stop]), key)
     return values, spacing
+
+
+def _in_range(name: str, v: float) -> bool:
+    lo, hi, inclusive = _RANGES[name]
+    return (v >= lo if inclusive else v > lo) and v < hi
+
+
+def _check_range(c: _Checker, name: str, values: np.ndarray, key: str) -> None:
+    """One rule for every value of a sweep file, fixed or on an axis: it must lie in
+    its field's own range (``tetherjax.Params``); the coupled conditions (a steady
+    state exists) are left to the sweep, which marks such points invalid."""
+    for v in values:
+        if not _in_range(name, float(v)):
+            unit = UNITS[name]
+            raise c.error(
+                key, f"{float(v)!r} {unit} is outside the allowed range {_range_text(name)} {unit} "
+                "(the same rule as for [fixed] values)"
+            )
 
 
 def _parse_fixed(c: _Checker, fixed: Any, axes: Mapping[str, Any]) -> dict[str, float]:
@@ -262,8 +312,7 @@ def _parse_fixed(c: _Checker, fixed: Any, axes: Mapping[str, Any]) -> dict[str, 
                 key, f"{name!r} is also swept ([axes.{name}]); a field is either fixed or swept"
             )
         v = c.number(value, key)
-        lo, hi, inclusive = _RANGES[name]
-        if not ((v >= lo if inclusive else v > lo) and v < hi):
+        if not _in_range(name, v):
             unit = UNITS[name]
             raise c.error(
                 key, f"{v!r} {unit} is outside the allowed range {_range_text(name)} {unit}"
@@ -362,6 +411,12 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
         axes[field_name], s = _parse_axis(c, field_name, table)
         if s:
             spacing[field_name] = s
+    n_points = math.prod(a.size for a in axes.values())
+    if n_points > MAX_GRID_POINTS:
+        raise c.error(
+            "axes", f"the grid has {n_points:,} points, more than the {MAX_GRID_POINTS:,} "
+            "a sweep can hold (block indices and markers of a store); split the sweep"
+        )
     fixed = _parse_fixed(c, data.get("fixed", {}), axes)
     quantities = _parse_quantities(c, data["quantities"]) if "quantities" in data else None
     computed = tuple(q for q in QUANTITIES if quantities is None or q in quantities or q == "valid")
@@ -385,10 +440,72 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
 def write_netcdf(ds: "xr.Dataset", path: str | Path) -> Path:
     """Write ``ds`` as NetCDF-4 (netCDF4 engine, zlib level 1), readable back unchanged
     by :func:`xarray.open_dataset` (booleans and attributes included)."""
+    from .._output.atomic import atomic_output
+
     path = Path(path)
     encoding = {v: {"zlib": True, "complevel": 1} for v in ds.data_vars}
-    ds.to_netcdf(path, engine="netcdf4", encoding=encoding)
+    with atomic_output(path) as tmp:  # a full disk leaves nothing at the final name
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
     return path
+
+
+def _writable_folder(folder: Path, what: str) -> None:
+    """Refuse a destination folder that exists as something else, or whose nearest
+    existing ancestor is not a writable folder (before anything is computed)."""
+    if folder.exists() and not folder.is_dir():
+        raise SweepFileError(f"{what} {folder}: exists and is not a folder")
+    ancestor = folder
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise SweepFileError(f"{what} {folder}: {ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise SweepFileError(f"{what} {folder}: {ancestor} is not writable")
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable of /proc/meminfo),
+    or None where that is not known."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_destinations_and_memory(
+    spec: SweepSpec, out_dir: Path, store: str | Path | None, chunk_size, devices
+) -> tuple[Path, ...]:
+    """The checks made before any computing: every destination can be written, and an
+    in-memory sweep fits the memory available (else the ``--store`` hint).  Returns
+    the output files that exist and will be replaced (atomically, on success)."""
+    _writable_folder(out_dir, "-o/--output")
+    outputs = [out_dir / f"{spec.name}.png"] + ([] if store is not None else [out_dir / f"{spec.name}.nc"])
+    for file in outputs:
+        if file.exists() and not file.is_file():
+            raise SweepFileError(f"-o/--output {out_dir}: {file} exists and is not a file")
+    if store is not None:
+        store = Path(store)
+        if store.exists() and not store.is_dir():
+            raise SweepFileError(f"--store {store}: exists and is not a folder (a Zarr store is one)")
+        _writable_folder(store.parent, "--store")
+    else:
+        from .store import dry_run
+
+        plan = dry_run(spec.axes, spec.fixed, spec.quantities, chunk_size=chunk_size,
+                       devices=devices, probe=False)
+        free = available_memory()
+        if free is not None and plan.working_bytes > free:
+            gib = 1 << 30
+            raise SweepFileError(
+                f"{spec.path}: the sweep needs about {plan.working_bytes / gib:,.1f} GiB of memory "
+                f"({spec.n_points:,} points held in memory), {free / gib:,.1f} GiB is available: "
+                "write it block by block with --store PATH.zarr (see --dry-run)"
+            )
+    return tuple(f for f in outputs if f.is_file())
 
 
 def run_sweep_file(
@@ -426,6 +543,7 @@ def run_sweep_file(
             )
         return _run_system_sweep(path, data, out_dir, quiet)
     spec = parse_sweep(data, path, text)
+    replaced = check_destinations_and_memory(spec, out_dir, store, chunk_size, devices)
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}
     if spec.description:
         attrs["description"] = spec.description
@@ -451,26 +569,30 @@ def run_sweep_file(
     seconds = time.perf_counter() - start
     out_dir.mkdir(parents=True, exist_ok=True)
     n_devices = len(resolve_devices(devices))
+    written = time.perf_counter()
     if store is not None:
         from .store import points_done_by, store_status
 
         png_path: Path | None = out_dir / f"{spec.name}.png"
         if store_status(store).complete:
             # Several processes of a multi-host run may see the store complete:
-            # each draws into its own file and renames it into place.
-            tmp = out_dir / f".{spec.name}.{os.getpid()}.png"
+            # each draws into its own file and renames it into place (plot_map).
             plot = spec.plot
-            plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=tmp)
-            os.replace(tmp, png_path)
+            plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
         else:
             png_path = None  # other processes' blocks are still missing
         computed = points_done_by(store, *process_info()) - before
-        return SweepRun(ds, Path(store), png_path, seconds, Path(store), n_devices, computed)
-    nc_path = write_netcdf(ds, out_dir / f"{spec.name}.nc")
+        return SweepRun(ds, Path(store), png_path, seconds, Path(store), n_devices, computed,
+                        replaced=replaced, write_seconds=time.perf_counter() - written)
+    nc_path = out_dir / f"{spec.name}.nc"
+    if not quiet and sys.stderr.isatty():
+        print(f"writing {nc_path} and the map ...", file=sys.stderr, flush=True)
+    write_netcdf(ds, nc_path)
     png_path = out_dir / f"{spec.name}.png"
     plot = spec.plot
     plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
-    return SweepRun(ds, nc_path, png_path, seconds, None, n_devices)
+    return SweepRun(ds, nc_path, png_path, seconds, None, n_devices, replaced=replaced,
+                    write_seconds=time.perf_counter() - written)
 
 
 def _run_system_sweep(path: Path, data: dict[str, Any], out_dir: Path, quiet: bool) -> SweepRun:
@@ -524,11 +646,19 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     computed = n if run.points_computed is None else run.points_computed
     rate = computed / run.seconds if run.seconds > 0 else float("inf")
     where = f" on {run.devices} devices" if run.devices > 1 else ""
-    lines.append(
-        f"  swept in {run.seconds:.2f} s{where} ({rate:.3g} points/s, "
-        "including JIT compilation or its cache)"
+    # Honest timing: computing (JIT compilation included: on small sweeps it is most
+    # of the time, so the rate is a lower bound) and writing, each on its own.
+    text = (
+        f"  computed in {run.seconds:.2f} s{where} ({rate:.3g} points/s including JIT "
+        "compilation or its cache"
         + (f"; {computed:,} points computed by this run" if run.points_computed is not None else "")
+        + ")"
     )
+    if run.write_seconds is not None:
+        text += f", written in {run.write_seconds:.2f} s"
+    lines.append(text)
     written = [str(run.nc_path)] + ([str(run.png_path)] if run.png_path else [])
     lines.append("  wrote " + ", ".join(written))
+    if run.replaced:
+        lines.append("  replaced the previous " + ", ".join(str(p) for p in run.replaced))
     return "\n".join(lines)
