@@ -643,7 +643,12 @@ def summary(run: SweepRun, name: str | None = None) -> str:
         if "stable" in ds:
             text += f", stable at {100 * float(ds.stable.mean()):.1f}%"
         lines.append(text)
-    computed = n if run.points_computed is None else run.points_computed
+    no_state = (status.points_done > 0 and status.valid == 0) if run.store is not None else (
+        "valid" in ds and not bool(ds.valid.any()))
+    if no_state:
+        lines.append("  no point of this sweep has a steady state (the map says so): "
+                     "check the fixed values (e.g. EA/m > 3 ω² l0)")
+        computed = n if run.points_computed is None else run.points_computed
     rate = computed / run.seconds if run.seconds > 0 else float("inf")
     where = f" on {run.devices} devices" if run.devices > 1 else ""
     # Honest timing: computing (JIT compilation included: on small sweeps it is most

@@ -580,6 +580,9 @@ def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, d
     zarr = _import_zarr()
     blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}))
     index, count = process_info()
+    if count == 1:  # the only writer (it holds the lock): no marker write is under way
+        for tmp in (path / DONE).glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
     done, bad, _ = _verified(path)
     if bad:
         _, full, outer = _layout(path)
