@@ -54,7 +54,7 @@ spacing = "log"
 CHUNK = "300"
 CODE = (
     "import sys, tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
-    "from tetherjax._cli.main import main; sys.exit(main(sys.argv[1:]))\n"
+    "from tetherjax._cli.main import main; sys.exit(main())\n"
 )
 
 
@@ -72,6 +72,7 @@ class Campaign:
         self.results: dict[str, list[bool]] = {}
         self.notes: list[str] = []
         self.n = 0
+        self.early_terms = 0
 
     def start(self, store: Path, out: Path | None = None, quiet=True) -> subprocess.Popen:
         args = [sys.executable, "-c", CODE, "sweep", str(self.toml), "--store", str(store),
@@ -114,11 +115,19 @@ class Campaign:
     def kill(self, sig: int, kind: str) -> None:
         store = self.fresh(kind)
         kills = self.rng.randint(1, 3) if sig == signal.SIGKILL else 1
-        for _ in range(kills):
+        attempts = 0
+        while kills > 0 and attempts < 6:
+            attempts += 1
             p = self.start(store)
             time.sleep(self.rng.uniform(0.5, self.full_s))
             p.send_signal(sig)
             _, err = p.communicate(timeout=120)
+            if sig == signal.SIGTERM and p.returncode == -signal.SIGTERM and not store.exists():
+                # Before the CLI's main() runs (Python importing JAX, about a second)
+                # SIGTERM has its default effect: no message, and nothing was written.
+                self.early_terms += 1
+                continue
+            kills -= 1
             if sig == signal.SIGTERM and p.returncode not in (0, 143):
                 return self.record(kind, False, f"exit status {p.returncode}: {err[-300:]}")
             if sig == signal.SIGTERM and p.returncode == 143:
@@ -177,7 +186,7 @@ class Campaign:
             return
         mnt = Path(tempfile.mkdtemp(prefix="tj-full-"))
         try:
-            if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)]).returncode:
+            if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=32k", "tmpfs", str(mnt)]).returncode:
                 self.notes.append("disk: skipped (mount failed)")
                 return
             # NetCDF output that does not fit: one line, exit 2, no NAME.nc.
@@ -189,6 +198,7 @@ class Campaign:
             self.record("disk", ok, f"netcdf: exit {p.returncode}, {p.stderr[-300:]!r}")
             # A store that does not fit: stops cleanly; grown disk: resumes to identical.
             store = mnt / "s.zarr"
+            subprocess.run(["mount", "-o", "remount,size=1m", str(mnt)], check=True)
             r = self.run(store)
             lines = [x for x in r.stderr.splitlines() if x.strip()]
             stopped = r.returncode == 2 and len(lines) == 1
@@ -208,7 +218,13 @@ def main() -> None:
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--only", default="kill,term,writers,damage,disk",
+                    help="comma-separated kinds of trial to run")
     args = ap.parse_args()
+    only = set(args.only.split(","))
+    for kind in ("kills", "terms", "writers", "damage"):
+        if kind.rstrip("s") not in only and kind not in only:
+            setattr(args, kind, 0)
     with tempfile.TemporaryDirectory(prefix="tj-campaign-") as work:
         c = Campaign(Path(work), args.seed)
         c.reference_run()
@@ -220,12 +236,16 @@ def main() -> None:
             c.writers()
         for _ in range(args.damage):
             c.damage()
-        c.disk()
+        if "disk" in only:
+            c.disk()
         print("\nkind      trials  identical")
         for kind, oks in c.results.items():
             print(f"{kind:8s} {len(oks):7d} {sum(oks):10d}")
         total = [x for oks in c.results.values() for x in oks]
         print(f"all      {len(total):7d} {sum(total):10d}")
+        if c.early_terms:
+            print(f"note: {c.early_terms} SIGTERM(s) arrived during start-up, before main() "
+                  "installs its handler (default action, nothing written); sent again")
         for note in c.notes:
             print("note:", note)
 

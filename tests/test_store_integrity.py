@@ -186,7 +186,7 @@ def test_a_lock_waits_for_its_holder_and_a_dead_holder_does_not_block(tmp_path, 
 def _cli(args, **kwargs):
     code = (
         "import sys, tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
-        "from tetherjax._cli.main import main; sys.exit(main(sys.argv[1:]))\n"
+        "from tetherjax._cli.main import main; sys.exit(main())\n"
     )
     return subprocess.Popen(
         [sys.executable, "-c", code, *args], env=ENV, stdout=subprocess.PIPE,

@@ -106,6 +106,10 @@ def _enable_compilation_cache() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``, as the console
+    script does); returns the exit status."""
+    import os
+
     from .._model.params import ParameterError
 
     parser = build_parser()
@@ -128,7 +132,16 @@ def main(argv: list[str] | None = None) -> int:
         what = "terminated (SIGTERM)" if terminated else "interrupted"
         hint = "; run the same command again to resume the store" if getattr(args, "store", None) else ""
         print(f"tetherjax {args.command}: {what}{hint}", file=sys.stderr)
-        return 143 if terminated else 130
+        code = 143 if terminated else 130
+        if argv is None:
+            # The command line (not a caller of main([...])): leave at once.  An
+            # interpreter shutdown would first let Zarr's I/O threads and their
+            # closed event loop print tracebacks ("Event loop is closed") after
+            # the one line; everything is already consistent on disk.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return code
     finally:
         _restore_sigterm(previous)
     return int(result or 0)

@@ -53,7 +53,7 @@ def run_paper(args: argparse.Namespace) -> int:
     from .._paper.figures import plot_unstable_mode
     from .._paper.reproduction import steady_state_rows, summary_values, table1_rows
 
-    from .._sweep.file import _writable_folder
+    from .._output.atomic import check_writable_folder as _writable_folder
 
     _writable_folder(Path(args.out), "-o/--output")  # before anything is printed
     steady = steady_state_rows()

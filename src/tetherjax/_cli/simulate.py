@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     from .._simulate.plots import plot_amplitude, plot_locus
     from .._spectrum.quartic import eigenmodes
 
-    from .._sweep.file import _writable_folder
+    from .._output.atomic import check_writable_folder as _writable_folder
 
     _writable_folder(Path(args.output), "-o/--output")  # before the run, not after
     os.makedirs(args.output, exist_ok=True)

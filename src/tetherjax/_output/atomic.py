@@ -14,6 +14,26 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+class OutputError(ValueError):
+    """A destination that cannot be written (reported before any computing)."""
+
+
+def check_writable_folder(folder: str | os.PathLike[str], what: str) -> None:
+    """Refuse a destination folder that exists as something else, or whose nearest
+    existing ancestor is not a writable folder (before anything is computed).
+    ``what`` names the option in the message, e.g. ``"-o/--output"``."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{what} {folder}: exists and is not a folder")
+    ancestor = folder
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"{what} {folder}: {ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {folder}: {ancestor} is not writable")
+
+
 def temporary_name(path: Path) -> Path:
     """``DIR/.NAME.PID.tmp.SUFFIX``: hidden, unique per process, same suffix (so that
     writers that infer the format from the suffix, e.g. matplotlib, still do)."""

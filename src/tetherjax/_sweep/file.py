@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._output.atomic import check_writable_folder as _writable_folder
 from .._output.maps import MAX_PANELS, default_axes
 from .._model.params import _RANGES, FIELDS, UNITS, _range_text
 from .engine import QUANTITIES
@@ -449,20 +450,6 @@ def write_netcdf(ds: "xr.Dataset", path: str | Path) -> Path:
     return path
 
 
-def _writable_folder(folder: Path, what: str) -> None:
-    """Refuse a destination folder that exists as something else, or whose nearest
-    existing ancestor is not a writable folder (before anything is computed)."""
-    if folder.exists() and not folder.is_dir():
-        raise SweepFileError(f"{what} {folder}: exists and is not a folder")
-    ancestor = folder
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise SweepFileError(f"{what} {folder}: {ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise SweepFileError(f"{what} {folder}: {ancestor} is not writable")
-
-
 def available_memory() -> int | None:
     """Bytes of memory available to a new allocation (MemAvailable of /proc/meminfo),
     or None where that is not known."""
@@ -536,6 +523,7 @@ def run_sweep_file(
     out_dir = Path(out_dir)
     text, data = read_sweep_toml(path)
     if is_system_sweep(data):
+        _writable_folder(out_dir, "-o/--output")  # before anything is computed
         if store is not None or devices is not None:
             raise SweepFileError(
                 f"{path}: a physical-system sweep ([system] or [atmosphere]) runs in memory "
