@@ -325,10 +325,10 @@ def _layout(path: Path) -> tuple[_Blocks, tuple[str, ...], tuple[str, ...]]:
     return blocks, full, outer
 
 
-def _verified(path: Path) -> tuple[dict[int, dict], dict[int, str], dict[str, str]]:
+def _verified(path: Path, layout=None) -> tuple[dict[int, dict], dict[int, str], dict[str, str]]:
     """Check every marked block against its chunk files: returns the good blocks
     (index: marker), the bad ones (index: why) and the stray entries (name: why)."""
-    blocks, full, outer = _layout(path)
+    blocks, full, outer = layout or _layout(path)
     markers, stray = integrity.scan_markers(path / DONE, blocks.n)
     good, bad = {}, {}
     for i, file in sorted(markers.items()):
@@ -583,9 +583,10 @@ def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, d
     if count == 1:  # the only writer (it holds the lock): no marker write is under way
         for tmp in (path / DONE).glob(".*.tmp"):
             tmp.unlink(missing_ok=True)
-    done, bad, _ = _verified(path)
+    layout = _layout(path)
+    _, full, outer = layout
+    done, bad, _ = _verified(path, layout)
     if bad:
-        _, full, outer = _layout(path)
         for i in bad:
             if i % count == index:
                 _discard(path, blocks, i, full, outer)
@@ -601,9 +602,8 @@ def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, d
     if todo:
         # Whatever a killed run left of these blocks goes first: Zarr then writes
         # every chunk from nothing, never merging into a torn one.
-        _, full_names, outer_names = _layout(path)
         for i in todo:
-            _discard(path, blocks, i, full_names, outer_names)
+            _discard(path, blocks, i, full, outer)
         devices = resolve_devices(devices)
         block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
         # One kernel call computes a whole block: m = every tile of the block.
