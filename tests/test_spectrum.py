@@ -146,14 +146,101 @@ def test_fallback_restart_fixes_only_the_elements_that_need_it(monkeypatch):
     Aberth-Ehrlich iteration, in batches of an eighth, and must still agree with
     LAPACK and with the closed-form result."""
     import tetherjax._spectrum.quartic as spectrum
+    import tetherjax._spectrum.split as split
 
     p = note_groups(np.random.default_rng(6), 500)
     a = spectrum.dimensionless_polynomial(p)
     closed = np.asarray(quartic_roots(*a))
-    monkeypatch.setattr(spectrum, "SPLIT_TOLERANCE", -1.0)
-    restarted = np.asarray(jax.jit(lambda *c: spectrum.quartic_roots.fun(*c))(*a))
+    monkeypatch.setattr(split, "SPLIT_TOLERANCE", -1.0)
+    restarted = np.asarray(jax.jit(lambda *c: spectrum.quartic_roots(*c))(*a))
     ref = np.array([np.roots([1.0, *c]) for c in np.stack([np.asarray(x) for x in a], axis=-1)])
     ok = np.isfinite(ref).all(axis=1)
     rel = _match_error(restarted[ok], ref[ok]) / np.abs(ref[ok]).max(axis=1)
     assert rel.max() < 1e-9
     np.testing.assert_allclose(restarted[ok], closed[ok], rtol=1e-8, atol=1e-12)
+
+
+def _mp_eigenvalues(p, digits=50):
+    """Eigenvalues (1/s) from the Note's coefficients of Eqs. (15)-(16) in 50-digit
+    arithmetic (mpmath; more where the textbook form cancels: two digits per decade of
+    stiffness): steady state, the textbook monic quartic, its roots."""
+    import mpmath as mp
+
+    out = []
+    fields = [np.asarray(getattr(p.broadcast(), f)).ravel() for f in tj.FIELDS]
+    for values in zip(*fields):
+        strain = 3 * values[4] ** 2 * values[6] / values[1]
+        mp.mp.dps = digits + int(max(0.0, -2 * np.log10(strain)))
+        lam, ea_m, rho, radius, omega, omega_e, l0 = (mp.mpf(float(v)) for v in values)
+        load = 3 * omega**2 * l0
+        l_s = l0 * ea_m / (ea_m - load)
+        z = -rho * radius**2 * (1 - omega_e / omega) ** 2 / 6
+        x = -mp.sqrt(l_s**2 - z**2)
+        k = 3 * l0 / (l_s**2 * (l_s - l0))
+        c_x = -3 * z / (radius * (1 - omega_e / omega))
+        c_z = 2 * c_x
+        k_xx, k_xz = k * x * x, k * x * z
+        k_zx = k_xz + 3 * z * lam
+        k_zz = 3 * (l_s**3 - l0 * x * x) / (l_s**2 * (l_s - l0))
+        coeffs = [1, c_x + c_z, k_xx + k_zz + c_x * c_z + 4, c_x * k_zz + c_z * k_xx + 2 * (k_zx - k_xz),
+                  k_xx * k_zz - k_xz * k_zx]
+        roots = mp.polyroots(coeffs, maxsteps=200, extraprec=400)
+        out.append([complex(r * omega) for r in roots])
+    return np.array(out)
+
+
+def _stiff_params(rng, n):
+    """Log-uniform over a wide domain, strain from 1e-2 down to 1e-25."""
+    p = random_params(rng, n)
+    omega, omega_e, radius, l0 = (np.asarray(getattr(p, f)) for f in ("omega", "omega_earth", "radius", "l0"))
+    load = 3 * omega**2 * l0
+    ea_m = load * (1 + 10 ** rng.uniform(2.0, 25.0, n))
+    l_s = l0 * ea_m / (ea_m - load)
+    rho = 6 * l_s / (radius**2 * (1 - omega_e / omega) ** 2) * 10 ** rng.uniform(-8.0, -1e-6, n)
+    return p.replace(ea_m=ea_m, rho_cds_m=rho, lam=10 ** rng.uniform(-9.0, 0.0, n))
+
+
+def test_stiff_tethers_against_50_digit_reference():
+    """Below a strain of ~1e-12 the textbook form lost the slow mode (a real pair where
+    the truth is a complex one); every eigenvalue must match a 50-digit computation to
+    1e-11 of the largest modulus, and the slow pair to 1e-9 of its own modulus."""
+    p = _stiff_params(np.random.default_rng(21), 150)
+    example = tj.Params(1.68e-4, 2.0e9, 9.7e-10, 1.73e4, 1.57e-5, 1.97e-7, 33.1)
+    p = tj.Params(*(np.append(np.asarray(getattr(p, f)), getattr(example, f)) for f in tj.FIELDS))
+    assert np.asarray(tj.equilibrium(p).valid).all()
+    ours = np.asarray(tj.eigenvalues(p))
+    ref = _mp_eigenvalues(p)
+    rel = _match_error(ours, ref) / np.abs(ref).max(axis=1)
+    assert rel.max() < 1e-11
+    slow = ours[:, 2:]
+    d = np.abs(slow[:, :, None] - ref[:, None, :]).min(axis=2)
+    assert (d / np.abs(slow)).max() < 1e-9
+    # The Note's example of the issue: a complex slow pair -1.3e-10 ± 2.72e-5 j.
+    assert abs(ours[-1, 2].imag - 2.72e-5) < 1e-7 and ours[-1, 2].real < 0
+
+
+def test_extreme_inputs_are_finite_or_invalid():
+    """EA/m up to 1e200 and λ up to LAM_MAX: valid points have finite growth rates that
+    agree with the 50-digit reference, and is_stable does not flip among neighbours;
+    beyond the representable range the points are invalid (NaN)."""
+    ea = np.geomspace(1e3, 1e280, 60)
+    p = tj.Params.paper(ea_m=ea)
+    g = np.asarray(tj.growth_rate(p))
+    valid = np.asarray(tj.equilibrium(p).valid)
+    assert valid.all() and np.isfinite(g).all()
+    ref = _mp_eigenvalues(tj.Params.paper(ea_m=ea[:20:4]))
+    np.testing.assert_allclose(g[:20:4], ref.real.max(axis=1), rtol=1e-9)
+    # Beyond ~1e20 the growth rate is that of the rigid-tether limit (to round-off).
+    np.testing.assert_allclose(g[20:], g[20], rtol=1e-12)
+    stable = np.asarray(tj.is_stable(p))
+    assert stable.all()
+    lam = np.geomspace(1e-6, 1e100, 60)
+    q = tj.Params.paper(lam=lam)
+    g = np.asarray(tj.growth_rate(q))
+    assert np.isfinite(g).all()
+    ref = _mp_eigenvalues(tj.Params.paper(lam=lam[::7]))
+    np.testing.assert_allclose(g[::7], ref.real.max(axis=1), rtol=1e-9)
+    beyond = tj.Params.paper(lam=np.array([1e101, 1e306, 1e-4]), ea_m=np.array([20.0, 20.0, 1.7e308]))
+    assert not np.asarray(tj.equilibrium(beyond).valid).any()
+    assert np.isnan(np.asarray(tj.growth_rate(beyond))).all()
+    assert not np.asarray(tj.is_stable(beyond)).any()

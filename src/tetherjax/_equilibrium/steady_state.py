@@ -31,6 +31,23 @@ class Equilibrium(NamedTuple):
     valid: jax.Array
 
 
+LAM_MAX = 1e100
+"""Largest density gradient λ (1/m) accepted: far beyond any atmosphere (the Earth's is
+~1e-4 1/m), it keeps the terms of order λ Z_s of the characteristic polynomial (and
+their squares in Routh-Hurwitz) representable in float64, so that a valid point always
+has a finite spectrum."""
+
+STRAIN_MIN = 1e-300
+"""Smallest tether strain ε accepted: below it 1/ε, the squared frequency of the fast
+(tether-stretch) mode in units of ω², is not representable in float64 (EA/m above
+~1e300 x 3 ω² l0)."""
+
+
+def lam_in_range(lam: jax.Array) -> jax.Array:
+    """λ's own condition of :func:`inputs_valid`: finite, 0 <= λ <= LAM_MAX."""
+    return jnp.isfinite(lam) & (lam >= 0) & (lam <= LAM_MAX)
+
+
 @jax.jit
 def inputs_valid(p: Params) -> jax.Array:
     """Pointwise check that each field is finite and inside its own range and Ω < ω
@@ -41,7 +58,7 @@ def inputs_valid(p: Params) -> jax.Array:
         finite = finite & jnp.isfinite(value)
     return (
         finite
-        & (p.lam >= 0)
+        & lam_in_range(p.lam)
         & (p.ea_m > 0)
         & (p.rho_cds_m >= 0)
         & (p.radius > 0)
@@ -66,7 +83,8 @@ def equilibrium(p: Params) -> Equilibrium:
     and Eq. (13) the vertical one, X_s = -sqrt(l_s² - Z_s²) (below the main satellite).
 
     A steady state exists only where EA/m > 3 ω² l0 (the tether can hold the
-    gravity-gradient load), |Z_s| < l_s and l_s < R (the model's |X/R| << 1); elsewhere,
+    gravity-gradient load), |Z_s| < l_s and l_s < R (the model's |X/R| << 1), and where
+    the numbers stay representable (λ <= LAM_MAX, ε >= STRAIN_MIN); elsewhere,
     and on NaN, infinite or non-physical input, every field is NaN and ``valid`` False.
 
     Args:
@@ -86,7 +104,7 @@ def equilibrium(p: Params) -> Equilibrium:
     l_s = p.l0 * (1.0 + strain)
     z_s = -p.rho_cds_m * p.radius**2 * (1.0 - p.omega_earth / p.omega) ** 2 / 6.0
     x_s_sq = (l_s - z_s) * (l_s + z_s)
-    ok = ok & (x_s_sq > 0) & (l_s < p.radius)
+    ok = ok & (x_s_sq > 0) & (l_s < p.radius) & (strain >= STRAIN_MIN)
     x_s = -jnp.sqrt(jnp.where(ok, x_s_sq, 1.0))
     tension_m = 3.0 * p.omega**2 * l_s
     nan = jnp.nan

@@ -8,8 +8,14 @@ The characteristic polynomial σ⁴ + a3 σ³ + a2 σ² + a1 σ + a0 (σ = s/ω)
 Δ3 being the third Hurwitz determinant, the boundary test function: it changes sign
 where a pair of roots crosses the imaginary axis (the Hopf crossing of this model).
 
-λ enters only k_zx, so a2 and a3 do not depend on λ while a1 = α1 + β1 λ and
-a0 = α0 + β0 λ are linear in it.  Δ3 is then a quadratic A λ² + B λ + C with A = -β1²
+The tests are evaluated on the stiffness-scaled polynomial μ σ⁴ + μ a3 σ³ + c2 σ² +
+c1 σ + c0 = μ × (the monic one), μ = ε/3 > 0 (:mod:`tetherjax._spectrum.coefficients`):
+the signs are the same, and the scaled form keeps its digits for stiff tethers where
+the monic a0 and Δ3 lose them all (at EA/m ~ 1e18 for the Note's system).  In it
+Δ3 = Δ̃3/μ² with Δ̃3 = a3 c2 c1 - c1² - μ a3² c0.
+
+λ enters only k_zx, so a3 and c2 do not depend on λ while c1 = α1 + β1 λ and
+c0 = α0 + β0 λ are linear in it.  Δ̃3 is then a quadratic A λ² + B λ + C with A = -β1²
 < 0: at fixed values of the other fields the stable set in λ is an interval, whose
 upper end is the exact critical gradient λ*.  Classification evaluates that quadratic
 (the same arithmetic whether its coefficients are computed per point or once per point
@@ -26,15 +32,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._equilibrium.steady_state import equilibrium
+from .._equilibrium.steady_state import equilibrium, lam_in_range
 from .._model.params import Params
-from .._spectrum.quartic import dimensionless_polynomial
+from .._spectrum.coefficients import scaled_polynomial
 
 
 class LambdaForm(NamedTuple):
-    """The λ-dependence of the Routh-Hurwitz quantities at fixed other fields:
-    a1 = alpha1 + beta1 λ, a0 = alpha0 + beta0 λ, Δ3 = (A λ + B) λ + C, and a3, a2.
-    ``valid`` is True where a steady state exists (λ itself is not checked)."""
+    """The λ-dependence of the Routh-Hurwitz quantities at fixed other fields, on the
+    scaled polynomial: c1 = alpha1 + beta1 λ, c0 = alpha0 + beta0 λ,
+    Δ̃3 = μ² Δ3 = (A λ + B) λ + C, and a3, c2 (field ``a2``), μ.  ``valid`` is True where
+    a steady state exists (λ itself is not checked)."""
 
     a3: jax.Array
     a2: jax.Array
@@ -46,37 +53,39 @@ class LambdaForm(NamedTuple):
     B: jax.Array
     C: jax.Array
     valid: jax.Array
+    mu: jax.Array
 
 
 @jax.jit
 def lambda_form(p: Params) -> LambdaForm:
     """Split the Routh-Hurwitz quantities into their λ-free parts and λ-slopes.
 
-    The split is derived from :func:`dimensionless_polynomial` itself (its value at
-    λ = 0 and its exact derivative in λ by forward-mode autodiff), not from a second
-    copy of the formulas.  ``p.lam`` is ignored, and the result has the broadcast
-    shape of the *other* fields only: on a grid whose λ is an axis of its own, all the
-    λ-independent work is done once per point of the other axes.
+    The split is derived from :func:`~tetherjax._spectrum.coefficients.scaled_polynomial`
+    itself (its value at λ = 0 and its exact derivative in λ by forward-mode autodiff),
+    not from a second copy of the formulas.  ``p.lam`` is ignored, and the result has
+    the broadcast shape of the *other* fields only: on a grid whose λ is an axis of its
+    own, all the λ-independent work is done once per point of the other axes.
     """
     p0 = p.replace(lam=0.0).broadcast()
     zeros = jnp.zeros_like(p0.lam)
     d_lam = jax.tree.map(jnp.zeros_like, p0).replace(lam=jnp.ones_like(zeros))
-    poly0, dpoly = jax.jvp(dimensionless_polynomial, (p0,), (d_lam,))
-    a3, a2 = poly0.a3, poly0.a2
-    alpha1, beta1 = poly0.a1, dpoly.a1
-    alpha0, beta0 = poly0.a0, dpoly.a0
+    (poly0, valid), (dpoly, _) = jax.jvp(scaled_polynomial, (p0,), (d_lam,))
+    a3, c2, mu = poly0.a3, poly0.c2, poly0.mu
+    alpha1, beta1 = poly0.c1, dpoly.c1
+    alpha0, beta0 = poly0.c0, dpoly.c0
+    a3c2 = a3 * c2
+    mu_a3_sq = mu * a3 * a3
     quad_a = -beta1 * beta1
-    quad_b = a3 * a2 * beta1 - 2.0 * alpha1 * beta1 - a3 * a3 * beta0
-    quad_c = a3 * a2 * alpha1 - alpha1 * alpha1 - a3 * a3 * alpha0
-    valid = equilibrium(p0).valid
-    return LambdaForm(a3, a2, alpha1, beta1, alpha0, beta0, quad_a, quad_b, quad_c, valid)
+    quad_b = a3c2 * beta1 - 2.0 * alpha1 * beta1 - mu_a3_sq * beta0
+    quad_c = a3c2 * alpha1 - alpha1 * alpha1 - mu_a3_sq * alpha0
+    return LambdaForm(a3, c2, alpha1, beta1, alpha0, beta0, quad_a, quad_b, quad_c, valid, mu)
 
 
 def stable_in_lambda(form: LambdaForm, lam: jax.Array) -> jax.Array:
     """Routh-Hurwitz test at density gradient(s) ``lam`` from a precomputed
     :class:`LambdaForm` (``lam`` broadcasts against the form's fields)."""
     form, lam, a1, a0, delta3 = _at_lambda(form, lam)
-    finite_lam = jnp.isfinite(lam) & (lam >= 0)
+    finite_lam = lam_in_range(lam)
     return form.valid & finite_lam & (form.a3 > 0) & (a1 > 0) & (a0 > 0) & (delta3 > 0)
 
 
@@ -105,8 +114,9 @@ def boundary_function(p: Params) -> jax.Array:
     :func:`is_stable`.
     """
     form, lam, _, _, delta3 = _at_lambda(lambda_form(p), p.lam)
-    ok = form.valid & jnp.isfinite(lam) & (lam >= 0)
-    return jnp.where(ok, delta3, jnp.nan)
+    ok = form.valid & lam_in_range(lam)
+    inv_mu = 1.0 / jnp.where(ok, form.mu, 1.0)
+    return jnp.where(ok, delta3 * inv_mu * inv_mu, jnp.nan)
 
 
 @jax.jit

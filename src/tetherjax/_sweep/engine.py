@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._equilibrium.steady_state import equilibrium
+from .._equilibrium.steady_state import equilibrium, lam_in_range
 from .._model.params import _RANGES, FIELDS, LONG_NAMES, PAPER, UNITS, ParameterError, Params, _range_text
 from .._spectrum.quartic import least_stable_mode
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
@@ -200,7 +200,7 @@ def _sweep_chunk(
     if "lambda_crit_approx" in wanted:
         outer["lambda_crit_approx"] = lambda_crit_approx(p_outer)[..., 0]
     # λ's own condition of `inputs_valid`; the rest of `valid` is the steady state's.
-    lam_ok = (jnp.isfinite(lam) & (lam >= 0))[:, 0, :]
+    lam_ok = lam_in_range(lam)[:, 0, :]
     return full, outer, lam_ok
 
 
