@@ -244,3 +244,53 @@ def test_extreme_inputs_are_finite_or_invalid():
     assert not np.asarray(tj.equilibrium(beyond).valid).any()
     assert np.isnan(np.asarray(tj.growth_rate(beyond))).all()
     assert not np.asarray(tj.is_stable(beyond)).any()
+
+
+_SHARDED_SCRIPT = r"""
+import os, sys
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+import jax, numpy as np
+from jax.sharding import AxisType, NamedSharding, PartitionSpec as P
+import tetherjax as tj
+sys.path.insert(0, sys.argv[1])
+from tests.domain import random_params
+
+p = random_params(np.random.default_rng(0), 3 * 4096 + 8)
+flat = {f: np.asarray(getattr(p, f)) for f in tj.FIELDS}
+kernels = {"growth_rate": tj.growth_rate, "frequency": lambda q: tj.least_stable_mode(q).frequency,
+           "eigenvalues": tj.eigenvalues, "is_stable": tj.is_stable}
+ref = {k: np.asarray(fn(p)) for k, fn in kernels.items()}
+layouts = [((4,), P("a"), None), ((2,), P("a"), None), ((2, 2), P("a", "b"), (2, -1)),
+           ((2, 2), P("b", None), (4, -1)), ((4,), P(), None)]
+for axis_type in (AxisType.Auto, AxisType.Explicit):
+    for shape, spec, reshape in layouts:
+        names = ("a", "b")[: len(shape)]
+        mesh = jax.make_mesh(shape, names, axis_types=(axis_type,) * len(shape), devices=jax.devices()[: int(np.prod(shape))])
+        sh = NamedSharding(mesh, spec)
+        q = tj.Params(**{f: jax.device_put(v.reshape(reshape) if reshape else v, sh) for f, v in flat.items()})
+        with jax.set_mesh(mesh):
+            for k, fn in kernels.items():
+                out = np.asarray(fn(q)).reshape(ref[k].shape)
+                if k == "eigenvalues":  # an XLA fusion may round the last bit differently
+                    np.testing.assert_allclose(out, ref[k], rtol=1e-15, atol=0)
+                else:
+                    np.testing.assert_array_equal(out, ref[k])
+print("ok")
+"""
+
+
+def test_elementwise_kernels_on_inputs_sharded_over_devices(tmp_path):
+    """growth_rate, least_stable_mode, eigenvalues and is_stable on inputs sharded over
+    2 and 4 forced host devices, auto and explicit meshes, several layouts: the same
+    results as unsharded (bit for bit, eigenvalues to the last bit)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, TETHERJAX_CACHE_DIR="off")
+    out = subprocess.run([sys.executable, "-c", _SHARDED_SCRIPT, str(root)], capture_output=True, text=True,
+                         env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip().endswith("ok")

@@ -32,6 +32,7 @@ from .coefficients import (
     scaled_polynomial,
 )
 from .split import SPLIT_TOLERANCE, QuadraticSplit, scaled_split, split_quartic
+from .tiling import map_points
 
 __all__ = [
     "Polynomial",
@@ -130,7 +131,11 @@ def eigenvalues(p: Params) -> jax.Array:
         pair, then the slow (mostly along-track) mode's, each with its root of positive
         imaginary part first.  NaN where no steady state exists.
     """
-    p = p.broadcast()
+    return map_points(_eigenvalues_flat, tuple(p.broadcast().tree_flatten()[0]))
+
+
+def _eigenvalues_flat(*fields: jax.Array) -> jax.Array:
+    p = Params.tree_unflatten(None, fields)
     safe, valid = _safe_polynomial(p)
     roots = scaled_roots(*safe) * p.omega[..., None].astype(jnp.complex128)
     return jnp.where(valid[..., None], roots, jnp.complex128(jnp.nan))
@@ -174,7 +179,11 @@ def _least_stable_root_jvp(primals, tangents):
 
 
 def _least_stable(p: Params) -> tuple[jax.Array, jax.Array]:
-    p = p.broadcast()
+    return map_points(_least_stable_flat, tuple(p.broadcast().tree_flatten()[0]))
+
+
+def _least_stable_flat(*fields: jax.Array) -> tuple[jax.Array, jax.Array]:
+    p = Params.tree_unflatten(None, fields)
     safe, valid = _safe_polynomial(p)
     re, im = least_stable_root(*safe)
     return jnp.where(valid, re * p.omega, jnp.nan), jnp.where(valid, im * p.omega, jnp.nan)

@@ -1,19 +1,24 @@
 """Split of the characteristic quartic into the quadratic factors of its two modes.
 
-Main path (every element, branch-free, no transcendental function): the undamped
-split of the scaled polynomial μ σ⁴ + μ a3 σ³ + c2 σ² + c1 σ + c0
-(:mod:`.coefficients`) as a start, then UNDAMPED_STEPS Bairstow steps on the *slow*
-factor σ² + p_s σ + q_s.  Deflating the small roots first is the stable order of
+Main path (every element, branch-free, no libm call): two starts for the slow factor
+σ² + p_s σ + q_s of the scaled polynomial μ σ⁴ + μ a3 σ³ + c2 σ² + c1 σ + c0
+(:mod:`.coefficients`) — the undamped split (exact without damping and λ-coupling,
+and for any stiffness) and Ferrari's (exact for any real quartic, but in the monic
+form, which loses the slow mode of stiff tethers) — the one of smaller residual
+chosen with ``where``, then MAIN_STEPS Bairstow steps on the slow factor.  Ferrari's
+resolvent cubic is solved without transcendental functions (cos(arccos(c)/3) by a
+polynomial in sqrt((1 + c)/2), the cube root from its binary exponent and Newton
+steps, then two Newton steps on the cubic itself).  Deflating the small roots first is the stable order of
 synthetic division, and in the scaled form the division never subtracts the fast
 mode's stiffness 1/μ from anything: the slow mode keeps all its digits however stiff
 the tether (the textbook monic form loses them all below a strain of ~1e-16).  The
 fast factor is the quotient: p_f = a3 - p_s, q_f = β/μ with β = c2 - μ (q_s + p_s p_f).
 
 Guard (only where the main path leaves a residual above SPLIT_TOLERANCE, or a
-non-finite value): the whole batch is re-solved by a path that always works —
-σ rescaled by a power of two (exact) so that extreme inputs cannot overflow,
-Ferrari's resolvent cubic, Bairstow polish, and as the last resort the Aberth-Ehrlich
-simultaneous iteration — and the failing elements take its result.  The guard is a
+non-finite value; no point of the tests' domains): the batch is re-solved by a path
+that always works — σ rescaled by a power of two (exact) so that extreme inputs cannot
+overflow, the Aberth-Ehrlich simultaneous iteration, Bairstow polish — and the failing
+elements take its result.  The guard is a
 ``lax.cond`` on "any element failed": a reduction, which works on inputs sharded over
 any number of devices in any layout (no gather, scatter or prefix sum over the batch),
 and every element's result depends on that element alone (bit-identical however a
@@ -22,6 +27,7 @@ grid is chunked).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -29,15 +35,14 @@ import jax.numpy as jnp
 
 from .coefficients import Polynomial, ScaledPolynomial
 
-UNDAMPED_STEPS = 3
-"""Bairstow steps polishing the undamped start on the main path.  The start's error
-is of the order of the squared damping and coupling terms and each step squares it;
-three reach round-off over the domains the tests sample except where damping or
-λ-coupling is strong, where the guard takes over."""
+MAIN_STEPS = 2
+"""Bairstow steps polishing the better of the two starts on the main path (each
+squares the error; the undamped start's error is of the order of the squared damping
+and coupling terms, Ferrari's is round-off)."""
 
 BAIRSTOW_STEPS = 2
-"""Bairstow steps polishing Ferrari's split on the guard path (one suffices over the
-domains sampled by the tests; the second is a margin)."""
+"""Bairstow steps polishing :func:`split_quartic` (a monic-form helper for tests and
+other callers)."""
 
 SPLIT_TOLERANCE = 1e-11
 """Relative residual of the split above which the guard path is taken."""
@@ -126,9 +131,98 @@ def _residual(c: ScaledPolynomial, s: _ScaledSplit) -> jax.Array:
     return jnp.where(jnp.isfinite(worst) & jnp.isfinite(s.beta), worst, jnp.inf)
 
 
+
+_COS_THIRD = (0.50000327, 0.57721146, -0.10966757, 0.04714438, -0.01863749, 0.0039466)
+"""cos(arccos(c)/3) as a polynomial in w = sqrt((1 + c)/2), |error| < 3.3e-6 on
+[-1, 1] (a Chebyshev fit; analytic in w, unlike in c).  The Newton steps on the
+resolvent cubic that follow remove the error."""
+
+_CBRT_MAGIC = 0x2A9F7893782DA1CE
+
+
+def _cube_root(x: jax.Array) -> jax.Array:
+    """x^(1/3) without libm: a first guess from the binary exponent divided by three
+    (an integer trick, ~3 %), then three Newton steps (~1e-12 relative)."""
+    size = jnp.abs(x)
+    safe = jnp.where(size > 0, size, 1.0)
+    bits = jax.lax.bitcast_convert_type(safe, jnp.int64)
+    y = jax.lax.bitcast_convert_type(bits // 3 + _CBRT_MAGIC, jnp.float64)
+    for _ in range(3):
+        y = (2.0 * y + safe / (y * y)) * (1.0 / 3.0)
+    return jnp.where(size > 0, jnp.where(x < 0, -y, y), 0.0)
+
+
+def _cos_third_arccos(c: jax.Array) -> jax.Array:
+    w = jnp.sqrt(0.5 * (1.0 + c))
+    t = _COS_THIRD[-1]
+    for k in _COS_THIRD[-2::-1]:
+        t = t * w + k
+    return t
+
+
+def _largest_cubic_root_fast(c2: jax.Array, c1: jax.Array, c0: jax.Array) -> jax.Array:
+    """Largest real root of m³ + c2 m² + c1 m + c0: trigonometric form (three real
+    roots) or Cardano's, with cos(arccos(.)/3) by :func:`_cos_third_arccos` and the cube
+    root by :func:`_cube_root`, then two Newton steps on the cubic."""
+    shift = c2 * (1.0 / 3.0)
+    p = c1 - c2 * shift
+    q = (2.0 * shift * shift - c1) * shift + c0
+    three_real = 4.0 * p * p * p + 27.0 * q * q < 0  # implies p < 0
+    p_neg = jnp.where(three_real, p, -1.0)
+    r = 2.0 * jnp.sqrt(-p_neg * (1.0 / 3.0))
+    cos_arg = jnp.clip(3.0 * q / (p_neg * r), -1.0, 1.0)
+    t_trig = r * _cos_third_arccos(cos_arg)
+    root_disc = jnp.sqrt(jnp.where(three_real, 0.0, 0.25 * q * q + p * p * p * (1.0 / 27.0)))
+    u = _cube_root(-0.5 * q + jnp.where(q <= 0, root_disc, -root_disc))
+    t_card = u - p / (3.0 * jnp.where(u == 0, 1.0, u))
+    m = jnp.where(three_real, t_trig, t_card) - shift
+    for _ in range(2):
+        value = ((m + c2) * m + c1) * m + c0
+        slope = (3.0 * m + 2.0 * c2) * m + c1
+        m = m - value / jnp.where(slope == 0, 1.0, slope)
+    return m
+
+
+def _ferrari_factor(a: Polynomial, cubic_root) -> tuple[jax.Array, jax.Array]:
+    """A quadratic factor (p, q) of a monic quartic from Ferrari's resolvent cubic
+    (largest root by ``cubic_root``): exact in exact arithmetic for any real quartic."""
+    b = a.a3
+    big_p = a.a2 - 0.375 * b * b
+    big_q = a.a1 - 0.5 * b * a.a2 + 0.125 * b * b * b
+    big_r = a.a0 - 0.25 * b * a.a1 + b * b * a.a2 * (1.0 / 16.0) - 3.0 * (b * b) * (b * b) * (1.0 / 256.0)
+    m = cubic_root(big_p, 0.25 * big_p * big_p - big_r, -0.125 * big_q * big_q)
+    m = jnp.maximum(m, 0.0)
+    s = jnp.sqrt(2.0 * m)
+    # Q/(2s) = ±sqrt(m² + mP + P²/4 - R) by the resolvent; the second form stays
+    # accurate as m -> 0 (Q -> 0), the first where m is large.
+    ratio_direct = big_q / (2.0 * jnp.where(s == 0, 1.0, s))
+    rest = jnp.sqrt(jnp.maximum((m + big_p) * m + 0.25 * big_p * big_p - big_r, 0.0))
+    ratio_limit = jnp.where(big_q >= 0, rest, -rest)
+    small_m = m < 1e-4 * jnp.abs(big_p)
+    w = 0.5 * big_p + m + jnp.where(small_m, ratio_limit, ratio_direct)
+    u = -s
+    return 0.5 * b + u, b * b * (1.0 / 16.0) + 0.25 * u * b + w
+
+
+def _ferrari_slow_start(c: ScaledPolynomial) -> tuple[jax.Array, jax.Array]:
+    """The slow factor (smaller q) of Ferrari's split of the monic form (good wherever
+    the undamped start is poor: strong damping or λ-coupling, real roots; for stiff
+    tethers the monic form has lost the slow mode, and the undamped start is chosen)."""
+    a = c.monic()
+    p1, q1 = _ferrari_factor(a, _largest_cubic_root_fast)
+    p2, q2, _, _ = _divide(a, p1, q1)
+    first = jnp.abs(q1) <= jnp.abs(q2)
+    return jnp.where(first, p1, p2), jnp.where(first, q1, q2)
+
 def _main_split(c: ScaledPolynomial) -> _ScaledSplit:
-    p, q = _undamped_slow_start(c)
-    for _ in range(UNDAMPED_STEPS):
+    """Both starts, the one of smaller residual polished by MAIN_STEPS Bairstow
+    steps on the slow factor of the scaled form."""
+    undamped = _with_quotient(c, *_undamped_slow_start(c))
+    ferrari = _with_quotient(c, *_ferrari_slow_start(c))
+    pick = _residual(c, ferrari) < _residual(c, undamped)
+    p = jnp.where(pick, ferrari.p_slow, undamped.p_slow)
+    q = jnp.where(pick, ferrari.q_slow, undamped.q_slow)
+    for _ in range(MAIN_STEPS):
         p, q = _bairstow_step_scaled(c, p, q)
     return _with_quotient(c, p, q)
 
@@ -158,49 +252,6 @@ def _bairstow_step(a: Polynomial, p: jax.Array, q: jax.Array):
     return p + dp, q + dq
 
 
-def _largest_cubic_root(c2: jax.Array, c1: jax.Array, c0: jax.Array) -> jax.Array:
-    """Largest real root of m³ + c2 m² + c1 m + c0 (trigonometric or Cardano form,
-    then two Newton steps)."""
-    shift = c2 / 3.0
-    p = c1 - c2 * shift
-    q = (2.0 * shift * shift - c1) * shift + c0
-    three_real = 4.0 * p**3 + 27.0 * q * q < 0  # implies p < 0
-    p_neg = jnp.where(three_real, p, -1.0)
-    r = 2.0 * jnp.sqrt(-p_neg / 3.0)
-    cos_arg = jnp.clip(3.0 * q / (p_neg * r), -1.0, 1.0)
-    t_trig = r * jnp.cos(jnp.arccos(cos_arg) / 3.0)
-    root_disc = jnp.sqrt(jnp.where(three_real, 0.0, q * q / 4.0 + p**3 / 27.0))
-    u = jnp.cbrt(-0.5 * q + jnp.where(q <= 0, root_disc, -root_disc))
-    t_card = u - p / (3.0 * jnp.where(u == 0, 1.0, u))
-    m = jnp.where(three_real, t_trig, t_card) - shift
-    for _ in range(2):
-        value = ((m + c2) * m + c1) * m + c0
-        slope = (3.0 * m + 2.0 * c2) * m + c1
-        m = m - value / jnp.where(slope == 0, 1.0, slope)
-    return m
-
-
-def _ferrari_start(a: Polynomial) -> tuple[jax.Array, jax.Array]:
-    """A quadratic factor (p, q) from Ferrari's resolvent cubic: exact in exact
-    arithmetic for any real quartic."""
-    b = a.a3
-    big_p = a.a2 - 0.375 * b * b
-    big_q = a.a1 - 0.5 * b * a.a2 + 0.125 * b**3
-    big_r = a.a0 - 0.25 * b * a.a1 + b * b * a.a2 / 16.0 - 3.0 * b**4 / 256.0
-    m = _largest_cubic_root(big_p, 0.25 * big_p * big_p - big_r, -0.125 * big_q * big_q)
-    m = jnp.maximum(m, 0.0)
-    s = jnp.sqrt(2.0 * m)
-    # Q/(2s) = ±sqrt(m² + mP + P²/4 - R) by the resolvent; the second form stays
-    # accurate as m -> 0 (Q -> 0), the first where m is large.
-    ratio_direct = big_q / (2.0 * jnp.where(s == 0, 1.0, s))
-    rest = jnp.sqrt(jnp.maximum((m + big_p) * m + 0.25 * big_p * big_p - big_r, 0.0))
-    ratio_limit = jnp.where(big_q >= 0, rest, -rest)
-    small_m = m < 1e-4 * jnp.abs(big_p)
-    w = 0.5 * big_p + m + jnp.where(small_m, ratio_limit, ratio_direct)
-    u = -s
-    return 0.5 * b + u, b * b / 16.0 + 0.25 * u * b + w
-
-
 def _polish(a: Polynomial, p: jax.Array, q: jax.Array, steps: int) -> QuadraticSplit:
     for _ in range(steps):
         p, q = _bairstow_step(a, p, q)
@@ -210,8 +261,9 @@ def _polish(a: Polynomial, p: jax.Array, q: jax.Array, steps: int) -> QuadraticS
 
 def split_quartic(a: Polynomial, steps: int = BAIRSTOW_STEPS) -> QuadraticSplit:
     """Split a monic quartic into two real quadratic factors: Ferrari's closed form
-    polished by Bairstow steps (Newton on the remainder of the division)."""
-    return _polish(a, *_ferrari_start(a), steps)
+    (:func:`_ferrari_factor`) polished by Bairstow steps (Newton on the remainder of
+    the division)."""
+    return _polish(a, *_ferrari_factor(a, _largest_cubic_root_fast), steps)
 
 
 def split_residual(a: Polynomial, s: QuadraticSplit) -> jax.Array:
@@ -231,49 +283,55 @@ def split_residual(a: Polynomial, s: QuadraticSplit) -> jax.Array:
     return jnp.where(jnp.isfinite(worst), worst, jnp.inf)
 
 
-def _aberth_roots(a: Polynomial) -> jax.Array:
+def _aberth_roots(a: Polynomial) -> list[jax.Array]:
     """All four roots by the Aberth-Ehrlich simultaneous iteration: slow but globally
-    convergent, the last resort of the guard."""
-    coeffs = [jax.lax.complex(c, jnp.zeros_like(c)) for c in (a.a3, a.a2, a.a1, a.a0)]
-    c3, c2, c1, c0 = (c[..., None] for c in coeffs)
+    convergent, the last resort of the guard.  Written root by root (no axis of
+    roots, no gather), so that it is elementwise over the batch under any sharding."""
+    cplx = [jax.lax.complex(c, jnp.zeros_like(c)) for c in (a.a3, a.a2, a.a1, a.a0)]
+    c3, c2, c1, c0 = cplx
     radius = jnp.maximum(
         jnp.maximum(jnp.abs(a.a3), jnp.sqrt(jnp.abs(a.a2))),
-        jnp.maximum(jnp.cbrt(jnp.abs(a.a1)), jnp.sqrt(jnp.sqrt(jnp.abs(a.a0)))),
+        jnp.maximum(_cube_root(jnp.abs(a.a1)), jnp.sqrt(jnp.sqrt(jnp.abs(a.a0)))),
     )
     radius = jnp.where(radius > 0, radius, 1.0)
-    angles = jnp.array([0.4, 0.4 + jnp.pi / 2, 0.4 + jnp.pi, 0.4 + 1.5 * jnp.pi])
-    start = jax.lax.complex(jnp.cos(angles), jnp.sin(angles))
-    start = jnp.broadcast_to(start, radius.shape + (4,))
-    z = radius[..., None].astype(start.dtype) * start
-    eye = jnp.broadcast_to(jnp.eye(4, dtype=bool), radius.shape + (4, 4))
+    angles = [0.4 + k * 0.5 * math.pi for k in range(4)]
+    start = [complex(math.cos(t), math.sin(t)) for t in angles]
+    zs = tuple(jax.lax.complex(radius * w.real, radius * w.imag) for w in start)
+    one = jnp.ones_like(zs[0])
 
-    def step(_, z):
-        value = (((z + c3) * z + c2) * z + c1) * z + c0
-        slope = ((4.0 * z + 3.0 * c3) * z + 2.0 * c2) * z + c1
-        slope = jnp.where(slope == 0, jnp.ones_like(slope), slope)
-        w = value / slope
-        diff = z[..., :, None] - z[..., None, :]
-        inv = jnp.where(eye, jnp.zeros_like(diff), 1.0 / jnp.where(eye, jnp.ones_like(diff), diff))
-        denom = 1.0 - w * jnp.sum(inv, axis=-1)
-        denom = jnp.where(denom == 0, jnp.ones_like(denom), denom)
-        return z - w / denom
+    def step(_, zs):
+        out = []
+        for i, z in enumerate(zs):
+            value = (((z + c3) * z + c2) * z + c1) * z + c0
+            slope = ((4.0 * z + 3.0 * c3) * z + 2.0 * c2) * z + c1
+            w = value / jnp.where(slope == 0, one, slope)
+            total = sum(1.0 / jnp.where(z == zj, one, z - zj) for j, zj in enumerate(zs) if j != i)
+            denom = 1.0 - w * total
+            out.append(z - w / jnp.where(denom == 0, one, denom))
+        return tuple(out)
 
-    return jax.lax.fori_loop(0, ABERTH_STEPS, step, z)
+    return list(jax.lax.fori_loop(0, ABERTH_STEPS, step, zs))
 
 
-def _split_from_roots(a: Polynomial, roots: jax.Array, steps: int) -> QuadraticSplit:
-    """A quadratic factor from approximate roots (the most oscillatory root and its
-    conjugate, or the two largest real roots), polished by Bairstow steps."""
-    im = jnp.abs(roots.imag)
-    k = jnp.argmax(im, axis=-1)
-    top = jnp.take_along_axis(roots, k[..., None], axis=-1)[..., 0]
-    order = jnp.argsort(-jnp.abs(roots.real), axis=-1)
-    r_a = jnp.take_along_axis(roots.real, order[..., :1], axis=-1)[..., 0]
-    r_b = jnp.take_along_axis(roots.real, order[..., 1:2], axis=-1)[..., 0]
-    complex_pair = jnp.abs(top.imag) > 1e-8 * jnp.maximum(jnp.abs(top), 1e-300)
-    p = jnp.where(complex_pair, -2.0 * top.real, -(r_a + r_b))
-    q = jnp.where(complex_pair, top.real**2 + top.imag**2, r_a * r_b)
-    return _polish(a, p, q, steps)
+def _split_from_roots(a: Polynomial, roots: list[jax.Array], steps: int) -> QuadraticSplit:
+    """A real quadratic factor from approximate roots: of the three pairings of the
+    four roots into two pairs, the one whose factor (z - z_i)(z - z_j) is nearest to
+    real, polished by Bairstow steps."""
+    z0, z1, z2, z3 = roots
+    best_p = best_q = best_bad = None
+    for zi, zj in ((z0, z1), (z0, z2), (z0, z3)):
+        p = -(zi + zj)
+        q = zi * zj
+        scale = jnp.abs(p) + jnp.abs(q) + 1e-300
+        bad = (jnp.abs(p.imag) + jnp.abs(q.imag)) / scale
+        if best_bad is None:
+            best_p, best_q, best_bad = p.real, q.real, bad
+        else:
+            better = bad < best_bad
+            best_p = jnp.where(better, p.real, best_p)
+            best_q = jnp.where(better, q.real, best_q)
+            best_bad = jnp.where(better, bad, best_bad)
+    return _polish(a, best_p, best_q, steps)
 
 
 def _fallback_split(a: Polynomial) -> QuadraticSplit:
@@ -293,8 +351,8 @@ def _power_of_two_scale(c: ScaledPolynomial) -> jax.Array:
 
 
 def _guard_split(c: ScaledPolynomial) -> _ScaledSplit:
-    """The always-working path: σ = 2^j τ (exact), Ferrari + Bairstow on the monic
-    quartic in τ, Aberth-Ehrlich where even that leaves a residual; back in σ."""
+    """The always-working path: σ = 2^j τ (exact), the Aberth-Ehrlich iteration on the
+    monic quartic in τ, its split polished by Bairstow steps; back in σ."""
     j = _power_of_two_scale(c)
     e_mu = jnp.frexp(c.mu)[1]
     m_mu = jnp.ldexp(c.mu, -e_mu)  # μ = m_mu 2^e_mu, m_mu in [0.5, 1)
@@ -305,14 +363,7 @@ def _guard_split(c: ScaledPolynomial) -> _ScaledSplit:
         jnp.ldexp(c.c1 * inv_m, -e_mu - 3 * j),
         jnp.ldexp(c.c0 * inv_m, -e_mu - 4 * j),
     )
-    ferrari = split_quartic(a)
-    fallback = jax.lax.cond(
-        jnp.any(split_residual(a, ferrari) > SPLIT_TOLERANCE),
-        lambda: _fallback_split(a),
-        lambda: ferrari,
-    )
-    bad = split_residual(a, ferrari) > SPLIT_TOLERANCE
-    s = QuadraticSplit(*(jnp.where(bad, y, x) for x, y in zip(ferrari, fallback)))
+    s = _fallback_split(a)
     swap = s.q_slow > s.q_fast
     p_f = jnp.where(swap, s.p_slow, s.p_fast)
     q_f = jnp.where(swap, s.q_slow, s.q_fast)

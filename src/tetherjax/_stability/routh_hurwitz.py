@@ -35,6 +35,7 @@ import jax.numpy as jnp
 from .._equilibrium.steady_state import equilibrium, lam_in_range
 from .._model.params import Params
 from .._spectrum.coefficients import scaled_polynomial
+from .._spectrum.tiling import map_points
 
 
 class LambdaForm(NamedTuple):
@@ -128,6 +129,11 @@ def is_stable(p: Params) -> jax.Array:
         Boolean array of shape ``p.shape``; False wherever no steady state exists or an
         input is NaN, infinite or non-physical.
     """
+    return map_points(_is_stable_flat, tuple(p.broadcast().tree_flatten()[0]))
+
+
+def _is_stable_flat(*fields: jax.Array) -> jax.Array:
+    p = Params.tree_unflatten(None, fields)
     return stable_in_lambda(lambda_form(p), p.lam)
 
 
