@@ -2,6 +2,7 @@
 
     python benchmarks/spectrum.py                      # sizes 1e3 .. 1e7
     python benchmarks/spectrum.py --sizes 1e3 1e6 1e8  # any sizes
+    python benchmarks/spectrum.py --sizes 1e5 1e6 --one-core   # and pinned to one core
 
 Each size runs in a fresh child process, so that its JIT compile time and its peak
 memory (resident-set high-water mark) are its own.  Side by side in every child, on the
@@ -138,6 +139,8 @@ def main() -> None:
     parser.add_argument("--baseline-max", type=float, default=1e6)
     parser.add_argument("--loop-n", type=int, default=1000)
     parser.add_argument("--grid", type=int, default=256, help="cube grid side (0 to skip)")
+    parser.add_argument("--one-core", action="store_true",
+                        help="also run every size pinned to one core (taskset -c 0), side by side")
     parser.add_argument("--out", default=str(HERE / "results"))
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -148,26 +151,36 @@ def main() -> None:
 
     import platform
 
+    import shutil
+
     results = []
+    pins = [""] + (["taskset -c 0"] if args.one_core and shutil.which("taskset") else [])
     for n in sorted(int(s) for s in args.sizes):
-        cmd = [sys.executable, __file__, "--child", str(n), "--baseline-max", str(args.baseline_max),
-               "--loop-n", str(args.loop_n), "--grid", str(args.grid), "--sizes", *map(str, args.sizes)]
-        env = dict(os.environ, TETHERJAX_CACHE_DIR="off")
-        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
-        if out.returncode != 0:
-            sys.exit(f"child for N={n} failed:\n{out.stderr}")
-        results.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        print(f"  measured N = {n:.0e}", file=sys.stderr)
+        for pin in pins:
+            cmd = pin.split() + [sys.executable, __file__, "--child", str(n), "--baseline-max", str(args.baseline_max),
+                                 "--loop-n", str(args.loop_n), "--grid", str(args.grid) if not pin else "0",
+                                 "--sizes", *map(str, args.sizes)]
+            env = dict(os.environ, TETHERJAX_CACHE_DIR="off")
+            out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+            if out.returncode != 0:
+                sys.exit(f"child for N={n} failed:\n{out.stderr}")
+            res = json.loads(out.stdout.strip().splitlines()[-1])
+            if pin:  # one-core rows, compared with the one-core baseline of the same child
+                res["rows"] = {f"{k} [1 core]": v for k, v in res["rows"].items()}
+            results.append(res)
+            print(f"  measured N = {n:.0e} {pin}", file=sys.stderr)
 
     base_np = base_jnp = base_loop = None
     table = []
     for res in results:
         rows = res["rows"]
         rate = {k: v["points"] / v["run_s"] for k, v in rows.items()}
-        base_np = rate.get("numpy.linalg.eigvals", base_np)
-        base_jnp = rate.get("jnp.linalg.eigvals", base_jnp)
-        base_loop = rate.get("python loop", base_loop)
-        star = "" if "numpy.linalg.eigvals" in rows else "*"
+        one = any(k.endswith("[1 core]") for k in rows)
+        tag = " [1 core]" if one else ""
+        base_np = rate.get("numpy.linalg.eigvals" + tag, base_np if not one else None)
+        base_jnp = rate.get("jnp.linalg.eigvals" + tag, base_jnp if not one else None)
+        base_loop = rate.get("python loop" + tag, base_loop)
+        star = "" if "numpy.linalg.eigvals" + tag in rows else "*"
         for k, v in rows.items():
             table.append({
                 "N": v["points"], "method": k, "compile_s": v["compile_s"], "run_s": v["run_s"],

@@ -129,6 +129,11 @@ def is_stable(p: Params) -> jax.Array:
         Boolean array of shape ``p.shape``; False wherever no steady state exists or an
         input is NaN, infinite or non-physical.
     """
+    shapes = {jnp.shape(x) for x in p.tree_flatten()[0]} - {()}
+    if len(shapes) > 1:
+        # A grid from broadcast axes: lambda_form works on the λ-free axes only.
+        return stable_in_lambda(lambda_form(p), p.lam)
+    # Elementwise points: cache-sized tiles (tetherjax._spectrum.tiling).
     return map_points(_is_stable_flat, tuple(p.broadcast().tree_flatten()[0]))
 
 
