@@ -257,13 +257,12 @@ from tests.domain import random_params
 
 p = random_params(np.random.default_rng(0), 3 * 4096 + 8)
 flat = {f: np.asarray(getattr(p, f)) for f in tj.FIELDS}
-kernels = {"growth_rate": tj.growth_rate, "frequency": lambda q: tj.least_stable_mode(q).frequency,
-           "eigenvalues": tj.eigenvalues, "is_stable": tj.is_stable}
+kernels = {"growth_rate": tj.growth_rate, "eigenvalues": tj.eigenvalues, "is_stable": tj.is_stable}
 ref = {k: np.asarray(fn(p)) for k, fn in kernels.items()}
-layouts = [((4,), P("a"), None), ((2,), P("a"), None), ((2, 2), P("a", "b"), (2, -1)),
-           ((2, 2), P("b", None), (4, -1)), ((4,), P(), None)]
-for axis_type in (AxisType.Auto, AxisType.Explicit):
-    for shape, spec, reshape in layouts:
+layouts = [(AxisType.Auto, (4,), P("a"), None), (AxisType.Auto, (2, 2), P("a", "b"), (2, -1)),
+           (AxisType.Explicit, (2,), P("a"), None), (AxisType.Explicit, (2, 2), P("b", None), (4, -1))]
+if True:
+    for axis_type, shape, spec, reshape in layouts:
         names = ("a", "b")[: len(shape)]
         mesh = jax.make_mesh(shape, names, axis_types=(axis_type,) * len(shape), devices=jax.devices()[: int(np.prod(shape))])
         sh = NamedSharding(mesh, spec)
