@@ -89,6 +89,17 @@ from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
+# --- Hopf criticality on the boundary (issue 13; _criticality/) ---
+from ._criticality.hopf import Criticality as Criticality  # noqa: E402
+from ._criticality.hopf import CriticalityFlag as CriticalityFlag  # noqa: E402
+from ._criticality.hopf import criticality as criticality  # noqa: E402
+from ._criticality.hopf import criticality_at as criticality_at  # noqa: E402
+from ._criticality.limit_cycle import LimitCycle as LimitCycle  # noqa: E402
+from ._criticality.limit_cycle import limit_cycle as limit_cycle  # noqa: E402
+from ._criticality.lyapunov import HopfCoefficients as HopfCoefficients  # noqa: E402
+from ._criticality.lyapunov import hopf_coefficients as hopf_coefficients  # noqa: E402
+# --- end criticality ---
+
 try:
     __version__ = _metadata.version("tetherjax")
 except _metadata.PackageNotFoundError:  # running from a source tree without install

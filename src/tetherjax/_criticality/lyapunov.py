@@ -1,0 +1,235 @@
+"""First Lyapunov coefficient of a Hopf point, for any vector field, by Kuznetsov's
+invariant formula with the multilinear forms from nested forward-mode autodiff.
+
+At a steady state x0 of ẋ = f(x) whose Jacobian A = Df(x0) has a simple pair of
+eigenvalues ±iω0 (ω0 > 0) and no other eigenvalue on the imaginary axis, the motion on
+the centre manifold has the normal form (Kuznetsov, *Elements of Applied Bifurcation
+Theory*, 3rd ed., Sec. 3.5, Eqs. (3.18)-(3.20); the formula MatCont uses)
+
+    ẇ = iω0 w + c1 w |w|² + O(|w|⁴),        x = x0 + w q + w̄ q̄ + O(|w|²),
+
+    c1 = ½ ⟨p, C(q,q,q̄) − 2 B(q, A⁻¹B(q,q̄)) + B(q̄, (2iω0 I − A)⁻¹ B(q,q))⟩,
+
+    l1 = Re c1 / ω0,
+
+with the normalisation
+
+    A q = iω0 q,   Aᵀ p = −iω0 p,   ⟨q, q⟩ = 1,   ⟨p, q⟩ = 1,   ⟨u, v⟩ = ū · v,
+
+and B, C the second and third derivatives of f at x0 as symmetric multilinear forms,
+B(u, v) = D²f(x0)[u, v], C(u, v, w) = D³f(x0)[u, v, w], extended complex-(multi)linearly.
+They are computed exactly by nested ``jax.jvp`` (no finite differences) on real
+directions; the complex arguments are expanded into real and imaginary parts.
+
+**Sign convention.** l1 < 0: supercritical (a stable small limit cycle is born on the
+unstable side of the steady state; the onset is benign); l1 > 0: subcritical (an
+unstable cycle on the stable side; past the boundary the swing runs away).  The sign is
+invariant under any linear change of coordinates and any positive rescaling of time
+(only the value changes: l1 is in units of 1/(time · state²) with ⟨q, q⟩ = 1).  For the
+normal form ẋ = μx − ωy + s x(x² + y²), ẏ = ωx + μy + s y(x² + y²) at μ = 0 it gives
+l1 = 2s/ω.
+
+**Eigenvectors, differentiably.**  ``jnp.linalg.eig`` gives a first guess (λ̃, q̃, p̃)
+under ``stop_gradient``; q and p are then the solutions of the bordered systems
+
+    [A − λI   p̃] [q]   [0]          [(A − λI)ᴴ  q̃] [p]   [0]
+    [q̃ᴴ       0] [s] = [1],         [p̃ᴴ         0] [r] = [1],
+
+non-singular at a simple eigenvalue λ, with λ = ⟨p, A q⟩/⟨p, q⟩ from a first pass, so
+every quantity is a smooth function of A (and of x0) that ``jax.grad`` differentiates
+through linear solves only, never through the eigen-solver.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+HOPF_RTOL = 1e-6
+"""A pair ±iω0 counts as on the imaginary axis where |Re λ| <= HOPF_RTOL |λ|; another
+eigenvalue within HOPF_RTOL · max|λ| of the axis makes the point degenerate."""
+
+
+class HopfCoefficients(NamedTuple):
+    """Normal-form data at one Hopf point (arrays; NaN where ``hopf`` is False).
+
+    Attributes:
+        l1: first Lyapunov coefficient Re c1/ω0, units 1/(time · state²).
+        c1: the complex cubic normal-form coefficient (same units times time... see
+            module docstring: ẇ = iω0 w + c1 w|w|²), units 1/(time · state²).
+        omega: ω0 > 0, frequency at the Hopf point (1/time).
+        eigenvalue: the critical eigenvalue λ ≈ iω0 (its real part is the residual
+            distance from the boundary).
+        q: right eigenvector, A q = λ q, ⟨q, q⟩ = 1 (complex, (n,)).
+        p: left eigenvector, Aᵀ p = λ̄ p, ⟨p, q⟩ = 1 (complex, (n,)).
+        hopf: True where A has one simple pair on the imaginary axis (relative
+            tolerance :data:`HOPF_RTOL`) and no other eigenvalue there; False for a
+            fold (a real eigenvalue nearest the axis), a point off the axis, a
+            degenerate point, or non-finite input.
+    """
+
+    l1: jax.Array
+    c1: jax.Array
+    omega: jax.Array
+    eigenvalue: jax.Array
+    q: jax.Array
+    p: jax.Array
+    hopf: jax.Array
+
+
+def _d1(f, x, u):
+    return jax.jvp(f, (x,), (u,))[1]
+
+
+def bilinear(f: Callable, x0: jax.Array, u: jax.Array, v: jax.Array) -> jax.Array:
+    """B(u, v) = D²f(x0)[u, v] for real directions u, v (nested forward mode)."""
+    return jax.jvp(lambda y: _d1(f, y, u), (x0,), (v,))[1]
+
+
+def trilinear(f: Callable, x0, u, v, w) -> jax.Array:
+    """C(u, v, w) = D³f(x0)[u, v, w] for real directions (nested forward mode)."""
+    return jax.jvp(lambda y: bilinear(f, y, u, v), (x0,), (w,))[1]
+
+
+def _cplx(re, im):
+    return jax.lax.complex(re, im)
+
+
+def _complex_bilinear(f, x0, u, v):
+    """B(u, v) for complex u, v, extended bilinearly (not sesquilinearly)."""
+    ur, ui, vr, vi = jnp.real(u), jnp.imag(u), jnp.real(v), jnp.imag(v)
+    re = bilinear(f, x0, ur, vr) - bilinear(f, x0, ui, vi)
+    im = bilinear(f, x0, ur, vi) + bilinear(f, x0, ui, vr)
+    return _cplx(re, im)
+
+
+def _c_qqqbar(f, x0, q):
+    """C(q, q, q̄) for q = a + ib: by symmetry of C, (x+iy)²(x−iy) = x³ + xy² + i(x²y + y³)
+    gives C(a,a,a) + C(a,b,b) + i (C(a,a,b) + C(b,b,b))."""
+    a, b = jnp.real(q), jnp.imag(q)
+    re = trilinear(f, x0, a, a, a) + trilinear(f, x0, a, b, b)
+    im = trilinear(f, x0, a, a, b) + trilinear(f, x0, b, b, b)
+    return _cplx(re, im)
+
+
+def _bordered(m: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
+    """The x of [m b; cᴴ 0][x; s] = [0; 1]."""
+    n = m.shape[-1]
+    top = jnp.concatenate([m, b[:, None]], axis=1)
+    bottom = jnp.concatenate([jnp.conj(c), jnp.zeros((1,), m.dtype)])[None, :]
+    rhs = jnp.zeros((n + 1,), m.dtype).at[n].set(1.0)
+    return jnp.linalg.solve(jnp.concatenate([top, bottom], axis=0), rhs)[:n]
+
+
+def _safe_matrix(n: int) -> jax.Array:
+    """A harmless matrix with a simple Hopf pair ±i and eigenvalues −1, −2, ... (the
+    double-where stand-in for non-finite input)."""
+    m = -jnp.diag(jnp.arange(n, dtype=jnp.float64))
+    return m.at[0, 1].set(-1.0).at[1, 0].set(1.0).at[0, 0].set(0.0).at[1, 1].set(0.0)
+
+
+def critical_pair(a: jax.Array):
+    """First guess of the critical eigenvalue of the real matrix ``a`` (n, n), under
+    ``stop_gradient``: the eigenvalue with Im > 0 nearest the imaginary axis, its right
+    and left eigenvectors, and whether it is a Hopf pair (see :class:`HopfCoefficients`).
+    Returns (λ, q̃, p̃, hopf)."""
+    a = jax.lax.stop_gradient(a)
+    n = a.shape[-1]
+    finite = jnp.all(jnp.isfinite(a))
+    a = jnp.where(finite, a, _safe_matrix(n))
+    w, v = jnp.linalg.eig(a)
+    u = jnp.linalg.inv(v)  # rows: left eigenvectors, uᵀ A = λ uᵀ
+    scale = jnp.max(jnp.abs(w))
+    upper = jnp.imag(w) > HOPF_RTOL * scale
+    dist = jnp.where(upper, jnp.abs(jnp.real(w)), jnp.inf)
+    k = jnp.argmin(dist)
+    lam = w[k]
+    # Every other eigenvalue (the conjugate partner excluded) must be off the axis.
+    partner = jnp.argmin(jnp.abs(w - jnp.conj(lam)))
+    idx = jnp.arange(n)
+    others = jnp.where((idx == k) | (idx == partner), jnp.inf, jnp.abs(jnp.real(w)))
+    hopf = (
+        finite
+        & jnp.isfinite(dist[k])
+        & (jnp.abs(jnp.real(lam)) <= HOPF_RTOL * jnp.abs(lam))
+        & (jnp.min(others, initial=jnp.inf) > HOPF_RTOL * scale)
+        & (partner != k)
+    )
+    return lam, v[:, k], jnp.conj(u[k, :]), hopf
+
+
+def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = None):
+    """First Lyapunov coefficient and normal-form data of ẋ = f(x) at a steady state.
+
+    One point, no batch axes (``jax.vmap`` it for a batch; it jits and differentiates).
+
+    Args:
+        f: the vector field as a function of the state alone, x (n,) -> ẋ (n,) (close
+            over time and parameters: ``lambda x: vector_field(0.0, x, args)``).
+        x0: the steady state (n,), f(x0) = 0.
+        jacobian: A = Df(x0) (n, n) if already known; default ``jax.jacfwd(f)(x0)``.
+            It must be the Jacobian of the same ``f`` for the formula to hold.
+
+    Returns:
+        :class:`HopfCoefficients`; the formula, normalisation and sign convention are
+        in the module docstring.  NaN (and ``hopf`` False) where x0 or A is not finite
+        or A has no simple Hopf pair.
+    """
+    x0 = jnp.asarray(x0, dtype=jnp.float64)
+    a = jax.jacfwd(f)(x0) if jacobian is None else jnp.asarray(jacobian, dtype=jnp.float64)
+    n = a.shape[-1]
+    ok_in = jnp.all(jnp.isfinite(a)) & jnp.all(jnp.isfinite(x0))
+    lam0, q0, p0, hopf = critical_pair(a)
+    hopf = hopf & ok_in
+    # Double-where: a point that is not a Hopf point computes on the stand-in matrix
+    # (pair ±i), so that neither values nor gradients see a singular solve.
+    a = jnp.where(hopf, a, _safe_matrix(n))
+    x0 = jnp.where(hopf, x0, 0.0)
+    stand_in = critical_pair(_safe_matrix(n))
+    lam0 = jnp.where(hopf, lam0, stand_in[0])
+    q0 = jnp.where(hopf, q0, stand_in[1])
+    p0 = jnp.where(hopf, p0, stand_in[2])
+
+    ac = a.astype(jnp.complex128)
+    eye = jnp.eye(n, dtype=jnp.complex128)
+
+    def eigvecs(lam):
+        q = _bordered(ac - lam * eye, p0, q0)
+        p = _bordered(jnp.conj(ac - lam * eye).T, q0, p0)
+        return q, p
+
+    q1, p1 = eigvecs(lam0)
+    lam = jnp.vdot(p1, ac @ q1) / jnp.vdot(p1, q1)  # Rayleigh quotient: differentiable λ
+    q, p = eigvecs(lam)
+    q = q / jnp.sqrt(jnp.vdot(q, q).real).astype(jnp.complex128)
+    p = p / jnp.conj(jnp.vdot(p, q))
+    omega = jnp.imag(lam)
+
+    fx = lambda x: jnp.asarray(f(x), dtype=jnp.float64)  # noqa: E731
+    h11 = _complex_bilinear(fx, x0, q, jnp.conj(q)).real  # B(q, q̄) is real
+    h20 = _complex_bilinear(fx, x0, q, q)
+    r = jnp.linalg.solve(a, h11)  # A⁻¹ B(q, q̄), real
+    g = jnp.linalg.solve(2j * omega.astype(jnp.complex128) * eye - ac, h20)
+    b_qr = _cplx(bilinear(fx, x0, jnp.real(q), r), bilinear(fx, x0, jnp.imag(q), r))
+    b_qbar_g = _complex_bilinear(fx, x0, jnp.conj(q), g)
+    inner = _c_qqqbar(fx, x0, q) - 2.0 * b_qr + b_qbar_g
+    c1 = 0.5 * jnp.vdot(p, inner)
+    l1 = jnp.real(c1) / omega
+    nan = jnp.nan
+    cnan = jnp.complex128(nan)
+    return HopfCoefficients(
+        l1=jnp.where(hopf, l1, nan),
+        c1=jnp.where(hopf, c1, cnan),
+        omega=jnp.where(hopf, omega, nan),
+        eigenvalue=jnp.where(hopf, lam, cnan),
+        q=jnp.where(hopf, q, cnan),
+        p=jnp.where(hopf, p, cnan),
+        hopf=hopf,
+    )
+
+
+def first_lyapunov_coefficient(f: Callable, x0, jacobian=None) -> jax.Array:
+    """l1 of :func:`hopf_coefficients` alone (NaN where there is no Hopf pair)."""
+    return hopf_coefficients(f, x0, jacobian).l1
