@@ -71,7 +71,9 @@ def supercritical(deltas):
         mu = float(c.transversality) * lam_star * d
         t_final = 2.2 / mu
         t0 = time.time()
-        sol, tf0 = run(p, [0.6 * pred.max(), 1.6 * pred.max()], t_final, float(c.period))
+        # A start at 1.6x would begin with a slack tether at the largest delta.
+        upper = 1.6 if d < 0.05 else 1.1
+        sol, tf0 = run(p, [0.6 * pred.max(), upper * pred.max()], t_final, float(c.period))
         meas = half_ptp(sol, np.full(2, tf0))
         mode_amp = np.asarray(tj.mode_amplitude(p, sol.deviation))
         rows.append(dict(delta=d, pred=pred, meas=meas, ts=np.asarray(sol.ts[0]), amp=mode_amp,
@@ -124,8 +126,15 @@ def subcritical(delta_past=1e-2, delta_below=-5e-4):
     t0 = time.time()
     starts = [0.75 * pred.max(), 1.33 * pred.max()]
     y0 = jnp.stack([tj.initial_from_mode(p, amplitude=a) for a in starts])
-    sol = tj.simulate(p, y0, t_final, num_points=4001, rtol=RTOL, max_steps=40_000_000)
+    # stop_on_slack=False: the slack event's bisection can fail to bracket on the run
+    # that grows (seen with diffrax 0.7); slack is flagged from the output grid instead
+    # and the amplitude is cut there.
+    sol = tj.simulate(p, y0, t_final, num_points=4001, rtol=RTOL, max_steps=40_000_000,
+                      stop_on_slack=False)
     amp = np.asarray(tj.mode_amplitude(p, sol.deviation))
+    for j in range(2):
+        if bool(sol.slack[j]):
+            amp[j][np.asarray(sol.ts[j]) > float(sol.t_slack[j])] = np.nan
     out["below"] = dict(delta=delta_below, ts=np.asarray(sol.ts[0]), amp=amp, pred=pred,
                         starts=starts, slack=np.asarray(sol.slack))
     for j, s in enumerate(starts):
@@ -150,7 +159,7 @@ def plot(c_sup, rows, c_sub, sub, path):
         ax1.plot(dd, k[j] * np.sqrt(dd), "-", color=col, label=f"{lab}: prediction $k\\sqrt{{\\lambda^*\\delta}}$")
         m = np.array([r["meas"][:, j] for r in rows])
         ax1.plot(d, m[:, 0], "o", color=col, mfc="none", label=f"{lab}: nonlinear, from 0.6x")
-        ax1.plot(d, m[:, 1], "x", color=col, label=f"{lab}: nonlinear, from 1.6x")
+        ax1.plot(d, m[:, 1], "x", color=col, label=f"{lab}: nonlinear, from 1.6x (1.1x at 0.1)")
     ax1.set_xscale("log"); ax1.set_yscale("log")
     ax1.set_xlabel(r"$\delta = (\lambda - \lambda^*)/\lambda^*$")
     ax1.set_ylabel("saturated swing, half peak-to-peak (m)")
@@ -174,8 +183,21 @@ def plot(c_sup, rows, c_sub, sub, path):
 
 
 def main():
-    deltas = [1e-3, 3e-3, 1e-2, 3e-2, 1e-1]
-    c_sup, rows = supercritical(deltas)
+    import pickle
+    from pathlib import Path
+
+    cache = Path("results/criticality_nonlinear_supercritical.pkl")
+    if "--reuse" in sys.argv and cache.exists():
+        c_sup, rows = pickle.loads(cache.read_bytes())
+        print(f"supercritical rows reused from {cache}")
+        for r in rows:
+            print(f"  delta = {r['delta']:7.1e}: x predicted {r['pred'][0]:9.1f} m, measured "
+                  f"{r['meas'][0, 0]:9.1f} / {r['meas'][1, 0]:9.1f} m; z predicted {r['pred'][1]:9.1f} m, "
+                  f"measured {r['meas'][0, 1]:9.1f} / {r['meas'][1, 1]:9.1f} m")
+    else:
+        c_sup, rows = supercritical([1e-3, 3e-3, 1e-2, 3e-2, 1e-1])
+        cache.parent.mkdir(exist_ok=True)
+        cache.write_bytes(pickle.dumps((jax.device_get(c_sup), rows)))
     c_sub, sub = subcritical()
     plot(c_sup, rows, c_sub, sub, "docs/criticality-nonlinear.png")
     print("wrote docs/criticality-nonlinear.png")

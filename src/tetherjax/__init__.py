@@ -94,6 +94,8 @@ from ._criticality.hopf import Criticality as Criticality  # noqa: E402
 from ._criticality.hopf import CriticalityFlag as CriticalityFlag  # noqa: E402
 from ._criticality.hopf import criticality as criticality  # noqa: E402
 from ._criticality.hopf import criticality_at as criticality_at  # noqa: E402
+from ._criticality.generic import HopfPoint as HopfPoint  # noqa: E402
+from ._criticality.generic import model_criticality as model_criticality  # noqa: E402
 from ._criticality.limit_cycle import LimitCycle as LimitCycle  # noqa: E402
 from ._criticality.limit_cycle import limit_cycle as limit_cycle  # noqa: E402
 from ._criticality.lyapunov import HopfCoefficients as HopfCoefficients  # noqa: E402

@@ -93,25 +93,16 @@ def trilinear(f: Callable, x0, u, v, w) -> jax.Array:
     return jax.jvp(lambda y: bilinear(f, y, u, v), (x0,), (w,))[1]
 
 
+def _stacked_bilinear(f, x0, us, vs):
+    return jax.vmap(lambda u, v: bilinear(f, x0, u, v))(us, vs)
+
+
+def _stacked_trilinear(f, x0, us, vs, ws):
+    return jax.vmap(lambda u, v, w: trilinear(f, x0, u, v, w))(us, vs, ws)
+
+
 def _cplx(re, im):
     return jax.lax.complex(re, im)
-
-
-def _complex_bilinear(f, x0, u, v):
-    """B(u, v) for complex u, v, extended bilinearly (not sesquilinearly)."""
-    ur, ui, vr, vi = jnp.real(u), jnp.imag(u), jnp.real(v), jnp.imag(v)
-    re = bilinear(f, x0, ur, vr) - bilinear(f, x0, ui, vi)
-    im = bilinear(f, x0, ur, vi) + bilinear(f, x0, ui, vr)
-    return _cplx(re, im)
-
-
-def _c_qqqbar(f, x0, q):
-    """C(q, q, q̄) for q = a + ib: by symmetry of C, (x+iy)²(x−iy) = x³ + xy² + i(x²y + y³)
-    gives C(a,a,a) + C(a,b,b) + i (C(a,a,b) + C(b,b,b))."""
-    a, b = jnp.real(q), jnp.imag(q)
-    re = trilinear(f, x0, a, a, a) + trilinear(f, x0, a, b, b)
-    im = trilinear(f, x0, a, a, b) + trilinear(f, x0, b, b, b)
-    return _cplx(re, im)
 
 
 def _bordered(m: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
@@ -208,13 +199,26 @@ def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = N
     omega = jnp.imag(lam)
 
     fx = lambda x: jnp.asarray(f(x), dtype=jnp.float64)  # noqa: E731
-    h11 = _complex_bilinear(fx, x0, q, jnp.conj(q)).real  # B(q, q̄) is real
-    h20 = _complex_bilinear(fx, x0, q, q)
+    # The forms are evaluated on stacks of real directions, one vmapped trace per
+    # stage (instead of one per term), which keeps the compiled program small.
+    qa, qb = jnp.real(q), jnp.imag(q)
+    b1 = _stacked_bilinear(fx, x0, jnp.stack([qa, qb, qa]), jnp.stack([qa, qb, qb]))
+    b_aa, b_bb, b_ab = b1[0], b1[1], b1[2]
+    h11 = b_aa + b_bb  # B(q, q̄), real
+    h20 = _cplx(b_aa - b_bb, 2.0 * b_ab)  # B(q, q)
     r = jnp.linalg.solve(a, h11)  # A⁻¹ B(q, q̄), real
     g = jnp.linalg.solve(2j * omega.astype(jnp.complex128) * eye - ac, h20)
-    b_qr = _cplx(bilinear(fx, x0, jnp.real(q), r), bilinear(fx, x0, jnp.imag(q), r))
-    b_qbar_g = _complex_bilinear(fx, x0, jnp.conj(q), g)
-    inner = _c_qqqbar(fx, x0, q) - 2.0 * b_qr + b_qbar_g
+    gr, gi = jnp.real(g), jnp.imag(g)
+    b2 = _stacked_bilinear(fx, x0, jnp.stack([qa, qb, qa, qb, qa, qb]),
+                           jnp.stack([r, r, gr, gi, gi, gr]))
+    b_qr = _cplx(b2[0], b2[1])  # B(q, r)
+    # B(q̄, g) = B(a, gr) + B(b, gi) + i (B(a, gi) − B(b, gr))
+    b_qbar_g = _cplx(b2[2] + b2[3], b2[4] - b2[5])
+    # C(q, q, q̄) = C(a,a,a) + C(a,b,b) + i (C(a,a,b) + C(b,b,b)) (symmetry of C)
+    c3 = _stacked_trilinear(fx, x0, jnp.stack([qa, qa, qa, qb]), jnp.stack([qa, qb, qa, qb]),
+                            jnp.stack([qa, qb, qb, qb]))
+    c_qqqbar = _cplx(c3[0] + c3[1], c3[2] + c3[3])
+    inner = c_qqqbar - 2.0 * b_qr + b_qbar_g
     c1 = 0.5 * jnp.vdot(p, inner)
     l1 = jnp.real(c1) / omega
     nan = jnp.nan

@@ -1,0 +1,115 @@
+"""``tetherjax criticality``: is the onset of instability past λ* benign?  The first
+Lyapunov coefficient along the exact boundary over the (ρ_s C_D S/m, EA/m) plane, with
+the Bautin points, to NetCDF and PNG; or at one point (``--point``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from .main import CLIError, add_param_args
+
+_DESCRIPTION = """\
+Map the first Lyapunov coefficient l1 of the Hopf bifurcation on the exact stability
+boundary λ* over a grid of ρ_s C_D S/m (x) and EA/m (y), other parameters from their
+flags; l1 < 0 (supercritical): just past λ* the swing saturates on a small stable cycle;
+l1 > 0 (subcritical): it runs away.  Bautin points (l1 = 0) are solved between grid
+rows.  Writes DIR/criticality.nc and DIR/criticality.png.  With --point, print the
+criticality at the parameters given instead (no files).
+"""
+
+
+def _range(text: str) -> tuple[float, float, int]:
+    try:
+        lo, hi, n = text.split(":")
+        out = float(lo), float(hi), int(n)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO:HI:N, got {text!r}") from None
+    if not (0 < out[0] < out[1] and math.isfinite(out[1]) and out[2] >= 2):
+        raise argparse.ArgumentTypeError(f"need 0 < LO < HI finite and N >= 2, got {text!r}")
+    return out
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "criticality", help="sub- or supercritical onset past λ*: l1 map and Bautin points",
+        description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )  # fmt: skip
+    parser.add_argument("--rho-range", type=_range, default=(1e-10, 1.5e-8, 48), metavar="LO:HI:N",
+                        help="ρ_s C_D S/m axis, geometric (1/m; default 1e-10:1.5e-8:48)")
+    parser.add_argument("--ea-range", type=_range, default=(0.5, 200.0, 48), metavar="LO:HI:N",
+                        help="EA/m axis, geometric (N/kg; default 0.5:200:48)")
+    parser.add_argument("-o", "--output", default="results", metavar="DIR", help="output folder")
+    parser.add_argument("--point", action="store_true", help="one point, the parameters of the flags")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_param_args(parser, skip=("lam",))
+    parser.set_defaults(func=run)
+
+
+def _point(args) -> int:
+    from .._criticality.map import on_lambda_boundary
+    from .main import params_from_args
+
+    p = params_from_args(args, lam=1e-5)
+    c = on_lambda_boundary(p)
+    if int(c.flag) != 0:
+        raise CLIError(f"no Hopf point on λ* at these parameters (flag {int(c.flag)})")
+    lam = float(c.value)
+    k = [float(v) * math.sqrt(lam) for v in c.amplitude_coefficient[:2]]
+    out = {
+        "lambda_crit": lam, "l1": float(c.l1), "supercritical": bool(c.supercritical),
+        "omega": float(c.omega), "period_s": float(c.period), "transversality": float(c.transversality),
+        "cycle_side": "above lambda*" if float(c.cycle_side) > 0 else "below lambda*",
+        "x_amplitude_per_sqrt_delta_m": k[0], "z_amplitude_per_sqrt_delta_m": k[1],
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    kind = "supercritical (benign)" if out["supercritical"] else "subcritical (dangerous)"
+    print(f"Hopf point at λ* = {lam:.6e} 1/m: l1 = {out['l1']:.4e} 1/(s m²), {kind}")
+    print(f"  ω0 = {out['omega']:.6e} rad/s (period {out['period_s']:.1f} s), d Re s/dλ = {out['transversality']:.4e}")
+    what = "stable cycle past" if out["supercritical"] else "UNSTABLE cycle below"
+    print(f"  {what} λ*: amplitude x ≈ {k[0]:.4g} m · sqrt|δ|, z ≈ {k[1]:.4g} m · sqrt|δ|, δ = (λ − λ*)/λ*")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .._criticality.map import criticality_map
+    from .._model.params import PAPER, Params
+    from .._output.criticality import criticality_dataset, plot_criticality
+
+    if args.point:
+        return _point(args)
+    fixed = {f: float(getattr(args, f, PAPER[f])) for f in ("radius", "omega", "omega_earth", "l0")}
+    rx, ry = args.rho_range, args.ea_range
+    xv = np.geomspace(rx[0], rx[1], rx[2])
+    yv = np.geomspace(ry[0], ry[1], ry[2])
+    import jax.numpy as jnp
+
+    p = Params(lam=jnp.float64(1e-5), ea_m=jnp.float64(20.0), rho_cds_m=jnp.float64(2e-9),
+               **{k: jnp.float64(v) for k, v in fixed.items()})
+    m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
+    ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    ds.to_netcdf(out / "criticality.nc")
+    plot_criticality(ds, "rho_cds_m", "ea_m", out / "criticality.png")
+    l1 = ds["l1"].values
+    ok = np.isfinite(l1)
+    summary = {
+        "points": int(l1.size), "hopf_points": int(ok.sum()),
+        "supercritical_fraction": float((l1[ok] < 0).mean()) if ok.any() else math.nan,
+        "bautin_points": [[float(a), float(b)] for a, b in zip(m.bautin_x, m.bautin_y)],
+        "files": [str(out / "criticality.nc"), str(out / "criticality.png")],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"criticality on λ*: {summary['points']} points (rho_cds_m {rx[2]} × ea_m {ry[2]}), "
+          f"Hopf point at {summary['hopf_points']}, supercritical at {summary['supercritical_fraction']:.1%} of them")
+    print(f"  {len(m.bautin_x)} Bautin points (l1 = 0) solved; wrote {out / 'criticality.nc'} and {out / 'criticality.png'}")
+    return 0
