@@ -131,7 +131,7 @@ def subcritical(delta_past=1e-2, delta_below=-5e-4):
     # and the amplitude is cut there.
     sol = tj.simulate(p, y0, t_final, num_points=4001, rtol=RTOL, max_steps=40_000_000,
                       stop_on_slack=False)
-    amp = np.asarray(tj.mode_amplitude(p, sol.deviation))
+    amp = np.array(tj.mode_amplitude(p, sol.deviation))
     for j in range(2):
         if bool(sol.slack[j]):
             amp[j][np.asarray(sol.ts[j]) > float(sol.t_slack[j])] = np.nan

@@ -87,6 +87,14 @@ def run(args: argparse.Namespace) -> int:
     if name == "lam":
         approx = float(lambda_crit_approx(p))
 
+    # Hopf criticality at the boundary (issue 13): is the onset past it benign?
+    from .._criticality.hopf import criticality
+
+    crit = jax.device_get(criticality(p, name, lo, hi, samples=args.samples))
+    crit_ok = int(crit.flag) == 0
+    l1 = float(crit.l1) if crit_ok else None
+    supercritical = bool(crit.supercritical) if crit_ok else None
+
     if args.json:
         out = {
             "solve_for": name,
@@ -98,6 +106,16 @@ def run(args: argparse.Namespace) -> int:
             "gradient": gradient,
             "gradient_units": {f: _unit_ratio(unit, UNITS[f]) for f in gradient},
             "elasticity": elasticity,
+            "l1": l1,
+            "supercritical": supercritical,
+            "criticality": {
+                "l1_units": "1/(s m^2)",
+                "omega": float(crit.omega) if crit_ok else None,
+                "transversality": float(crit.transversality) if crit_ok else None,
+                "cycle_side": ("above" if float(crit.cycle_side) > 0 else "below") if crit_ok else None,
+                "amplitude_coefficient": [float(v) for v in crit.amplitude_coefficient] if crit_ok else None,
+                "amplitude_units": f"(m, m, m/s, m/s) per sqrt({unit})",
+            },
         }
         if approx is not None:
             out["eq21_approximation"] = approx
@@ -110,6 +128,10 @@ def run(args: argparse.Namespace) -> int:
     if approx is not None:
         rel = (approx - value) / value
         print(f"  Eq. (21) approximation: {approx:.6g} {unit} ({rel:+.2%} from the exact value)")
+    if crit_ok:
+        kind = "supercritical (benign: a small stable cycle past it)" if supercritical else (
+            "subcritical (dangerous: no small cycle past it)")
+        print(f"  Hopf criticality: l1 = {l1:.4e} 1/(s m²), {kind}")
     print("other parameters: " + ", ".join(f"{f} = {v:g} {UNITS[f]}" for f, v in others.items()))
     print(f"gradient of {name}* by the implicit function theorem:")
     title = f"d {name}*/d field"

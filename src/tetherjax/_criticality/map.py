@@ -4,7 +4,6 @@ from benign to dangerous) located by a bracketed root solve (optimistix)."""
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -34,8 +33,10 @@ class CriticalityMap(NamedTuple):
         x, y: the axes (units of the x and y fields).
         criticality: :class:`~.hopf.Criticality` of shape (ny, nx) (λ field = λ*).
         bautin_x, bautin_y: the Bautin points l1 = 0 found, 1-D NumPy arrays: for each
-            grid column x_j, every y where l1 changes sign between two grid rows,
-            solved to a relative 1e-10 in y.
+            grid column, every y where l1 changes sign between two grid rows (solved in
+            y), and for each grid row every x where it changes between two columns
+            (solved in x), by bisection in the log of the field to 1e-12.
+        bautin_l1: l1 evaluated at each Bautin point (the residual, 1/(s m²)).
     """
 
     x: np.ndarray
@@ -43,36 +44,57 @@ class CriticalityMap(NamedTuple):
     criticality: Criticality
     bautin_x: np.ndarray
     bautin_y: np.ndarray
+    bautin_l1: np.ndarray
 
 
-@functools.partial(jax.jit, static_argnames=("y_name",))
-def _l1_of(p: Params, y, y_name: str):
-    return on_lambda_boundary(p.replace(**{y_name: y})).l1
+BUCKET = 32
+"""Bautin brackets are solved in batches padded to a multiple of this, so that one
+compiled solve serves every map (whatever the number of sign changes)."""
 
 
-def bautin_solve(p: Params, y_name: str, lo, hi):
-    """The y in [lo, hi] (arrays, one bracket per point of ``p``) where l1 along λ*
-    vanishes, by optimistix's bisection in ln y; NaN where the bracket holds no
-    sign change."""
+def _with_field(p: Params, index: jax.Array, value: jax.Array) -> Params:
+    """``p`` with the field at (traced) ``index`` set to ``value``: one compiled solve
+    serves every field."""
+    leaves = [jnp.where(index == i, value, v) for i, v in enumerate(p.tree_flatten()[0])]
+    return Params.tree_unflatten(None, leaves)
+
+
+@jax.jit
+def _bautin_kernel(p: Params, index: jax.Array, lo: jax.Array, hi: jax.Array):
     import optimistix as optx
-
-    p = p.broadcast()
-    lo = jnp.asarray(lo, dtype=jnp.float64)
-    hi = jnp.asarray(hi, dtype=jnp.float64)
 
     def one(q, a, b):
         def fn(t, _):
-            return _l1_of(q, jnp.exp(t), y_name) / 1e-13  # l1 is ~1e-13 1/(s m²)
+            # l1 is ~1e-13 1/(s m²) here: scaled to order one for the tolerances.
+            return on_lambda_boundary(_with_field(q, index, jnp.exp(t))).l1 / 1e-13
 
         solver = optx.Bisection(rtol=1e-12, atol=1e-12)
         sol = optx.root_find(fn, solver, 0.5 * (jnp.log(a) + jnp.log(b)), None,
                              options={"lower": jnp.log(a), "upper": jnp.log(b)},
                              throw=False, max_steps=200)
         ok = sol.result == optx.RESULTS.successful
-        return jnp.where(ok, jnp.exp(sol.value), jnp.nan)
+        return jnp.where(ok, jnp.exp(sol.value), jnp.nan), jnp.where(ok, fn(sol.value, None) * 1e-13, jnp.nan)
 
-    flat = jax.tree.map(lambda v: v.reshape(-1), jax.tree.map(lambda v: jnp.broadcast_to(v, lo.shape), p))
-    return jax.vmap(one)(flat, lo.reshape(-1), hi.reshape(-1)).reshape(lo.shape)
+    return jax.vmap(one)(p, lo, hi)
+
+
+def bautin_solve(p: Params, name: str, lo, hi):
+    """The value of field ``name`` in [lo, hi] (1-D arrays, one bracket per point of
+    ``p``, positive) where l1 along λ* vanishes — a Bautin point — by optimistix's
+    bisection in the log of the field to 1e-12.  Returns (roots, l1 at the roots),
+    NumPy arrays; NaN where the bracket holds no sign change."""
+    lo = np.asarray(lo, dtype=np.float64).reshape(-1)
+    hi = np.asarray(hi, dtype=np.float64).reshape(-1)
+    n = lo.size
+    size = max(BUCKET, -(-n // BUCKET) * BUCKET)
+    pad = size - n
+    q = p.broadcast()
+    leaves = [np.broadcast_to(np.asarray(v), (n,)) for v in q.tree_flatten()[0]]
+    leaves = [jnp.asarray(np.concatenate([v, np.repeat(v[:1], pad)])) for v in leaves]
+    lo_p = jnp.asarray(np.concatenate([lo, np.repeat(lo[:1], pad)]))
+    hi_p = jnp.asarray(np.concatenate([hi, np.repeat(hi[:1], pad)]))
+    roots, resid = _bautin_kernel(Params.tree_unflatten(None, leaves), jnp.int32(FIELDS.index(name)), lo_p, hi_p)
+    return np.asarray(roots)[:n], np.asarray(resid)[:n]
 
 
 def criticality_map(p: Params, x: str, x_values, y: str, y_values) -> CriticalityMap:
@@ -86,16 +108,26 @@ def criticality_map(p: Params, x: str, x_values, y: str, y_values) -> Criticalit
     q = p.broadcast().replace(**{x: jnp.asarray(xv)[None, :], y: jnp.asarray(yv)[:, None]})
     c = jax.device_get(on_lambda_boundary(q))
     l1 = np.asarray(c.l1)
-    s = np.sign(l1)
-    change = (s[1:] * s[:-1] < 0) & np.isfinite(l1[1:]) & np.isfinite(l1[:-1])
-    rows, cols = np.nonzero(change)
-    if rows.size:
-        base = p.broadcast().replace(**{x: jnp.asarray(xv[cols])})
-        base = jax.tree.map(lambda v: jnp.broadcast_to(v, (rows.size,)), base)
-        by = np.asarray(bautin_solve(base, y, yv[rows], yv[rows + 1]))
-        bx = xv[cols]
-        keep = np.isfinite(by)
-        bx, by = bx[keep], by[keep]
-    else:
-        bx = by = np.zeros(0)
-    return CriticalityMap(xv, yv, c, bx, by)
+    bx, by, res = [], [], []
+    # Sign changes between grid rows are solved in y at the column's x, those between
+    # grid columns in x at the row's y, so that the zero curve is found whichever way
+    # it runs.
+    for axis, solve_name, other_name, vals, other in ((0, y, x, yv, xv), (1, x, y, xv, yv)):
+        a = np.moveaxis(l1, axis, 0)
+        change = (np.sign(a[1:]) * np.sign(a[:-1]) < 0) & np.isfinite(a[1:]) & np.isfinite(a[:-1])
+        cells, fixed_idx = np.nonzero(change)
+        if not cells.size:
+            continue
+        base = p.broadcast().replace(**{other_name: jnp.asarray(other[fixed_idx])})
+        base = jax.tree.map(lambda v: jnp.broadcast_to(v, (cells.size,)), base)
+        roots, resid = bautin_solve(base, solve_name, vals[cells], vals[cells + 1])
+        keep = np.isfinite(roots)
+        res.append(resid[keep])
+        if solve_name == y:
+            bx.append(other[fixed_idx][keep]); by.append(roots[keep])
+        else:
+            bx.append(roots[keep]); by.append(other[fixed_idx][keep])
+    bx = np.concatenate(bx) if bx else np.zeros(0)
+    by = np.concatenate(by) if by else np.zeros(0)
+    res = np.concatenate(res) if res else np.zeros(0)
+    return CriticalityMap(xv, yv, c, bx, by, res)

@@ -34,6 +34,7 @@ def criticality_dataset(m, x: str, y: str, fixed: dict[str, float]):
         "flag": (dims, np.asarray(c.flag), {"long_name": "CriticalityFlag: 0 ok, 4 no steady state, 6 not a Hopf point"}),
         "bautin_" + x: (("bautin",), m.bautin_x, {"units": UNITS[x]}),
         "bautin_" + y: (("bautin",), m.bautin_y, {"units": UNITS[y], "long_name": "l1 = 0 (Bautin point), root solve"}),
+        "bautin_l1": (("bautin",), m.bautin_l1, {"units": "1/(s m^2)", "long_name": "l1 at the Bautin point (residual)"}),
     }
     coords = {x: (x, m.x, {"units": UNITS[x]}), y: (y, m.y, {"units": UNITS[y]})}
     attrs = {f"fixed_{k_}": float(v) for k_, v in fixed.items()}
