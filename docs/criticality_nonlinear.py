@@ -61,7 +61,7 @@ def supercritical(deltas):
     lam_star = float(c.value)
     k = np.asarray(c.amplitude_coefficient)[:2]
     print(f"supercritical case EA/m = 2 N/kg, rho_s C_D S/m = 4e-9 1/m: lambda* = {lam_star:.6e} 1/m, "
-          f"l1 = {float(c.l1):.4e} 1/(s m^2), mu' = {float(c.transversality):.4e} (1/s)/(1/m), "
+          f"l1 = {float(c.l1):.4e} 1/m^2, mu' = {float(c.transversality):.4e} (1/s)/(1/m), "
           f"period {float(c.period):.1f} s")
     rows = []
     for d in deltas:
@@ -95,7 +95,7 @@ def subcritical(delta_past=1e-2, delta_below=-5e-4):
     k = np.asarray(c.amplitude_coefficient)[:2]
     mu1 = float(c.transversality)
     print(f"subcritical case (the Note's EA/m = 20 N/kg, 2e-9 1/m): lambda* = {lam_star:.6e} 1/m, "
-          f"l1 = {float(c.l1):.4e} 1/(s m^2), mu' = {mu1:.4e}")
+          f"l1 = {float(c.l1):.4e} 1/m^2, mu' = {mu1:.4e}")
     out = {}
     # Past the boundary: from a 1-m swing.
     p = tj.Params.paper(lam=lam_star * (1 + delta_past))

@@ -12,12 +12,19 @@ from tetherjax._criticality.map import criticality_map, on_lambda_boundary
 
 
 def test_boundary_json_reports_l1(capsys):
-    assert main(["boundary", "--solve-for", "lam", "--lo", "1e-6", "--hi", "1e-3", "--json"]) == 0
+    """Any field, like find_boundary: the EA/m boundary of the Note's 115 km case."""
+    assert main(["boundary", "--solve-for", "ea_m", "--lo", "1", "--hi", "1e4", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    c = tj.criticality(tj.Params.paper(), "lam", 1e-6, 1e-3)
+    p = tj.Params.paper()
+    c = tj.criticality(p, "ea_m", 1.0, 1e4)
+    np.testing.assert_allclose(out["value"], float(c.value), rtol=1e-12)
     np.testing.assert_allclose(out["l1"], float(c.l1), rtol=1e-12)
-    assert out["supercritical"] is False and out["l1"] > 0
+    assert out["supercritical"] is bool(c.supercritical)
     assert len(out["criticality"]["amplitude_coefficient"]) == 4
+    # Stable above EA/m*: the critical mode's real part falls with EA/m.
+    assert out["stable_side"] == "above" and out["criticality"]["transversality"] < 0
+    # The cycle lies on the stable side exactly when the onset is subcritical.
+    assert (out["criticality"]["cycle_side"] == "above") == (not out["supercritical"])
 
 
 def test_point_text_and_json(capsys):

@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
             "l1": l1,
             "supercritical": supercritical,
             "criticality": {
-                "l1_units": "1/(s m^2)",
+                "l1_units": "1/m^2",
                 "omega": float(crit.omega) if crit_ok else None,
                 "transversality": float(crit.transversality) if crit_ok else None,
                 "cycle_side": ("above" if float(crit.cycle_side) > 0 else "below") if crit_ok else None,
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if crit_ok:
         kind = "supercritical (benign: a small stable cycle past it)" if supercritical else (
             "subcritical (dangerous: no small cycle past it)")
-        print(f"  Hopf criticality: l1 = {l1:.4e} 1/(s m²), {kind}")
+        print(f"  Hopf criticality: l1 = {l1:.4e} 1/m², {kind}")
     print("other parameters: " + ", ".join(f"{f} = {v:g} {UNITS[f]}" for f, v in others.items()))
     print(f"gradient of {name}* by the implicit function theorem:")
     title = f"d {name}*/d field"

@@ -68,7 +68,7 @@ def _point(args) -> int:
         print(json.dumps(out, indent=2))
         return 0
     kind = "supercritical (benign)" if out["supercritical"] else "subcritical (dangerous)"
-    print(f"Hopf point at λ* = {lam:.6e} 1/m: l1 = {out['l1']:.4e} 1/(s m²), {kind}")
+    print(f"Hopf point at λ* = {lam:.6e} 1/m: l1 = {out['l1']:.4e} 1/m², {kind}")
     print(f"  ω0 = {out['omega']:.6e} rad/s (period {out['period_s']:.1f} s), d Re s/dλ = {out['transversality']:.4e}")
     what = "stable cycle past" if out["supercritical"] else "UNSTABLE cycle below"
     print(f"  {what} λ*: amplitude x ≈ {k[0]:.4g} m · sqrt|δ|, z ≈ {k[1]:.4g} m · sqrt|δ|, δ = (λ − λ*)/λ*")

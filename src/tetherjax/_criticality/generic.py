@@ -21,7 +21,7 @@ class HopfPoint(NamedTuple):
     """Criticality at one Hopf point of a generic model (NaN where ``hopf`` False).
 
     Attributes:
-        l1: first Lyapunov coefficient (1/(time · state²), ⟨q, q⟩ = 1).
+        l1: first Lyapunov coefficient (1/state², ⟨q, q⟩ = 1).
         omega: ω0 (1/time).
         transversality: d Re λ/dα at the point (1/time per unit of α).
         amplitude_coefficient: (n,), amplitude of each state ≈ coefficient ·

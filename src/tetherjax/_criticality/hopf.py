@@ -10,8 +10,9 @@ d Re s/dy by the eigenvalue derivative ⟨p, (dA/dy) q⟩ (A the autodiff Jacobi
 the tests match to the state matrix of Eqs. (15)-(16)), and the leading-order limit
 cycle of :mod:`.limit_cycle`.
 
-Units: the state is (X, Z, Ẋ, Ż) in m and m/s, time in s, so l1 is in 1/(s m²) with
-⟨q, q⟩ = 1 over that state (its value, not its sign, depends on the choice of units).
+Units: the state is (X, Z, Ẋ, Ż) in m and m/s, time in s; with ⟨q, q⟩ = 1 over that
+mixed state, l1 = Re c1/ω0 is in 1/m² (reading m/s as m: its value, not its sign,
+depends on the choice of units; the cycle amplitudes do not).
 
 Gradients: ``value`` carries find_boundary's implicit-function-theorem derivative, and
 everything after it is smooth (autodiff Jacobians and multilinear forms, linear solves;
@@ -57,7 +58,7 @@ class Criticality(NamedTuple):
 
     Attributes:
         value: boundary value y* of the field (its unit), as ``find_boundary``.
-        l1: first Lyapunov coefficient (1/(s m²), state (X, Z, Ẋ, Ż) in SI, ⟨q, q⟩ = 1;
+        l1: first Lyapunov coefficient (1/m², state (X, Z, Ẋ, Ż) in SI, ⟨q, q⟩ = 1;
             < 0 supercritical, > 0 subcritical).
         omega: frequency ω0 of the critical mode at y* (rad/s).
         transversality: d Re s/dy at y* (1/s per unit of the field).

@@ -25,7 +25,8 @@ directions; the complex arguments are expanded into real and imaginary parts.
 unstable side of the steady state; the onset is benign); l1 > 0: subcritical (an
 unstable cycle on the stable side; past the boundary the swing runs away).  The sign is
 invariant under any linear change of coordinates and any positive rescaling of time
-(only the value changes: l1 is in units of 1/(time · state²) with ⟨q, q⟩ = 1).  For the
+(only the value changes: with ⟨q, q⟩ = 1, c1 is in 1/(time · state²) and l1 = Re c1/ω0
+in 1/state²).  For the
 normal form ẋ = μx − ωy + s x(x² + y²), ẏ = ωx + μy + s y(x² + y²) at μ = 0 it gives
 l1 = 2s/ω.
 
@@ -56,9 +57,9 @@ class HopfCoefficients(NamedTuple):
     """Normal-form data at one Hopf point (arrays; NaN where ``hopf`` is False).
 
     Attributes:
-        l1: first Lyapunov coefficient Re c1/ω0, units 1/(time · state²).
-        c1: the complex cubic normal-form coefficient (same units times time... see
-            module docstring: ẇ = iω0 w + c1 w|w|²), units 1/(time · state²).
+        l1: first Lyapunov coefficient Re c1/ω0, units 1/state².
+        c1: the complex cubic coefficient of the normal form ẇ = iω0 w + c1 w|w|²
+            (module docstring), units 1/(time · state²).
         omega: ω0 > 0, frequency at the Hopf point (1/time).
         eigenvalue: the critical eigenvalue λ ≈ iω0 (its real part is the residual
             distance from the boundary).

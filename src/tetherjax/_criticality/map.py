@@ -36,7 +36,7 @@ class CriticalityMap(NamedTuple):
             grid column, every y where l1 changes sign between two grid rows (solved in
             y), and for each grid row every x where it changes between two columns
             (solved in x), by bisection in the log of the field to 1e-12.
-        bautin_l1: l1 evaluated at each Bautin point (the residual, 1/(s m²)).
+        bautin_l1: l1 evaluated at each Bautin point (the residual, 1/m²).
     """
 
     x: np.ndarray
@@ -65,7 +65,7 @@ def _bautin_kernel(p: Params, index: jax.Array, lo: jax.Array, hi: jax.Array):
 
     def one(q, a, b):
         def fn(t, _):
-            # l1 is ~1e-13 1/(s m²) here: scaled to order one for the tolerances.
+            # l1 is ~1e-13 1/m² here: scaled to order one for the tolerances.
             return on_lambda_boundary(_with_field(q, index, jnp.exp(t))).l1 / 1e-13
 
         solver = optx.Bisection(rtol=1e-12, atol=1e-12)

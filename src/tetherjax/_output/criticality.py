@@ -23,7 +23,7 @@ def criticality_dataset(m, x: str, y: str, fixed: dict[str, float]):
     per_delta = k * np.sqrt(lam)[..., None]  # amplitude at δ: per_delta · sqrt(δ)
     dims = (y, x)
     data = {
-        "l1": (dims, np.asarray(c.l1), {"units": "1/(s m^2)", "long_name": "first Lyapunov coefficient on lambda*",
+        "l1": (dims, np.asarray(c.l1), {"units": "1/m^2", "long_name": "first Lyapunov coefficient on lambda*",
                                         "convention": "Kuznetsov; <q,q> = <p,q> = 1 over state (X, Z, Xdot, Zdot) in SI; < 0 supercritical"}),
         "lambda_crit": (dims, lam, {"units": UNITS["lam"], "long_name": "exact critical density gradient"}),
         "supercritical": (dims, np.asarray(c.supercritical), {"long_name": "l1 < 0: stable small cycle past lambda* (benign)"}),
@@ -34,7 +34,7 @@ def criticality_dataset(m, x: str, y: str, fixed: dict[str, float]):
         "flag": (dims, np.asarray(c.flag), {"long_name": "CriticalityFlag: 0 ok, 4 no steady state, 6 not a Hopf point"}),
         "bautin_" + x: (("bautin",), m.bautin_x, {"units": UNITS[x]}),
         "bautin_" + y: (("bautin",), m.bautin_y, {"units": UNITS[y], "long_name": "l1 = 0 (Bautin point), root solve"}),
-        "bautin_l1": (("bautin",), m.bautin_l1, {"units": "1/(s m^2)", "long_name": "l1 at the Bautin point (residual)"}),
+        "bautin_l1": (("bautin",), m.bautin_l1, {"units": "1/m^2", "long_name": "l1 at the Bautin point (residual)"}),
     }
     coords = {x: (x, m.x, {"units": UNITS[x]}), y: (y, m.y, {"units": UNITS[y]})}
     attrs = {f"fixed_{k_}": float(v) for k_, v in fixed.items()}
@@ -59,7 +59,7 @@ def plot_criticality(ds, x: str, y: str, path: Any = None):
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     mesh = ax.pcolormesh(ds[x].values, ds[y].values, l1, cmap="RdBu_r", shading="auto",
                          norm=SymLogNorm(linthresh=lin, vmin=-vmax, vmax=vmax))
-    fig.colorbar(mesh, ax=ax, label="l1 on λ* (1/(s m²)); < 0 supercritical")
+    fig.colorbar(mesh, ax=ax, label="l1 on λ* (1/m²); < 0 supercritical")
     try:
         ax.contour(ds[x].values, ds[y].values, np.where(np.isfinite(l1), l1, np.nan), levels=[0.0],
                    colors="k", linewidths=0.6)
