@@ -97,7 +97,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(out / "criticality.nc")
-    plot_criticality(ds, "rho_cds_m", "ea_m", out / "criticality.png")
+    note = (PAPER["rho_cds_m"], PAPER["ea_m"])
+    inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
+    mark = (*note, "the Note's example (subcritical)") if inside else None
+    plot_criticality(ds, "rho_cds_m", "ea_m", out / "criticality.png", mark=mark)
     l1 = ds["l1"].values
     ok = np.isfinite(l1)
     summary = {

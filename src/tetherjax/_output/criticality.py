@@ -42,9 +42,10 @@ def criticality_dataset(m, x: str, y: str, fixed: dict[str, float]):
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def plot_criticality(ds, x: str, y: str, path: Any = None):
+def plot_criticality(ds, x: str, y: str, path: Any = None, mark: tuple | None = None):
     """Map of l1 along λ* (symmetric-log colours: blue supercritical, red subcritical),
-    Bautin points (l1 = 0) drawn as black dots; returns the Figure, written to ``path``."""
+    Bautin points (l1 = 0) drawn as black dots, and an optional point ``mark`` =
+    (x, y, label) drawn as a star; returns the Figure, written to ``path``."""
     import matplotlib
 
     if path is not None:
@@ -67,12 +68,14 @@ def plot_criticality(ds, x: str, y: str, path: Any = None):
         pass
     bx, by = ds["bautin_" + x].values, ds["bautin_" + y].values
     ax.plot(bx, by, "k.", ms=4, label=f"Bautin points (l1 = 0), {bx.size} solved")
+    if mark is not None:
+        ax.plot([mark[0]], [mark[1]], "*", color="gold", mec="k", ms=12, label=mark[2])
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(f"{x} ({UNITS[x]})")
     ax.set_ylabel(f"{y} ({UNITS[y]})")
     ax.set_title("Hopf criticality along the exact boundary λ*: blue benign, red dangerous", fontsize=9)
-    if bx.size:
+    if bx.size or mark is not None:
         ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     if path is not None:
