@@ -101,6 +101,13 @@ from ._criticality.limit_cycle import limit_cycle as limit_cycle  # noqa: E402
 from ._criticality.lyapunov import HopfCoefficients as HopfCoefficients  # noqa: E402
 from ._criticality.lyapunov import hopf_coefficients as hopf_coefficients  # noqa: E402
 # --- end criticality ---
+# --- hardening (issue 11): model assumptions, store verification ---
+from ._equilibrium.steady_state import MAX_TETHER_TO_RADIUS as MAX_TETHER_TO_RADIUS  # noqa: E402
+from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # noqa: E402
+from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E402
+from ._sweep.store import StoreVerification as StoreVerification  # noqa: E402
+from ._sweep.store import verify_store as verify_store  # noqa: E402
+# --- end hardening ---
 
 try:
     __version__ = _metadata.version("tetherjax")

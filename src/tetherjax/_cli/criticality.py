@@ -84,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.point:
         return _point(args)
+    from .._output.atomic import atomic_output, check_writable_folder
+
+    out = Path(args.output)
+    check_writable_folder(out, "-o/--output")  # before the map is computed
     fixed = {f: float(getattr(args, f, PAPER[f])) for f in ("radius", "omega", "omega_earth", "l0")}
     rx, ry = args.rho_range, args.ea_range
     xv = np.geomspace(rx[0], rx[1], rx[2])
@@ -94,13 +98,13 @@ def run(args: argparse.Namespace) -> int:
                **{k: jnp.float64(v) for k, v in fixed.items()})
     m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
     ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    ds.to_netcdf(out / "criticality.nc")
+    with atomic_output(out / "criticality.nc") as tmp:
+        ds.to_netcdf(tmp)
     note = (PAPER["rho_cds_m"], PAPER["ea_m"])
     inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
     mark = (*note, "the Note's example (subcritical)") if inside else None
-    plot_criticality(ds, "rho_cds_m", "ea_m", out / "criticality.png", mark=mark)
+    with atomic_output(out / "criticality.png") as tmp:
+        plot_criticality(ds, "rho_cds_m", "ea_m", tmp, mark=mark)
     l1 = ds["l1"].values
     ok = np.isfinite(l1)
     summary = {
