@@ -32,6 +32,7 @@ import jax.numpy as jnp
 from .._boundary.search import DEFAULT_SAMPLES, BoundaryFlag, find_boundary
 from .._equilibrium.steady_state import equilibrium
 from .._model.dynamics import vector_field
+from .._model.masking import nan_unless
 from .._model.params import FIELDS, PAPER, Params
 from .limit_cycle import limit_cycle
 from .lyapunov import hopf_coefficients
@@ -132,14 +133,16 @@ def _evaluate(p: Params, value: jax.Array, base_flag: jax.Array, index: int):
     cyc = limit_cycle(h.l1, h.omega, mu1, h.q)
     good = ok & h.hopf & (h.l1 != 0) & (mu1 != 0) & jnp.isfinite(h.l1)
     flag = jnp.where(ok & ~good, int(CriticalityFlag.NOT_HOPF), base_flag).astype(jnp.int32)
-    nan = jnp.nan
-    m = lambda v: jnp.where(good, v, nan)  # noqa: E731
+    # NaN where there is no answer, in the value and in its derivatives (nan_unless):
+    # a gradient of a NaN result is NaN, never a finite 0.
+    m = lambda v: nan_unless(good, v, leaves)  # noqa: E731
+    leaves4 = [v[..., None] for v in leaves]
     return Criticality(
-        value=jnp.where(good, value, nan),
+        value=m(value),
         l1=m(h.l1),
         omega=m(h.omega),
         transversality=m(mu1),
-        amplitude_coefficient=jnp.where(good[..., None], cyc.amplitude_coefficient, nan),
+        amplitude_coefficient=nan_unless(good[..., None], cyc.amplitude_coefficient, leaves4),
         period=m(cyc.period),
         cycle_side=m(cyc.side),
         supercritical=good & (h.l1 < 0),
