@@ -89,6 +89,18 @@ from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
+# --- Hopf criticality on the boundary (issue 13; _criticality/) ---
+from ._criticality.hopf import Criticality as Criticality  # noqa: E402
+from ._criticality.hopf import CriticalityFlag as CriticalityFlag  # noqa: E402
+from ._criticality.hopf import criticality as criticality  # noqa: E402
+from ._criticality.hopf import criticality_at as criticality_at  # noqa: E402
+from ._criticality.generic import HopfPoint as HopfPoint  # noqa: E402
+from ._criticality.generic import model_criticality as model_criticality  # noqa: E402
+from ._criticality.limit_cycle import LimitCycle as LimitCycle  # noqa: E402
+from ._criticality.limit_cycle import limit_cycle as limit_cycle  # noqa: E402
+from ._criticality.lyapunov import HopfCoefficients as HopfCoefficients  # noqa: E402
+from ._criticality.lyapunov import hopf_coefficients as hopf_coefficients  # noqa: E402
+# --- end criticality ---
 # --- hardening (issue 11): model assumptions, store verification ---
 from ._equilibrium.steady_state import MAX_TETHER_TO_RADIUS as MAX_TETHER_TO_RADIUS  # noqa: E402
 from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # noqa: E402
