@@ -37,6 +37,7 @@ with flag OK is a genuine change of stability, solved to a few ulps.
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -179,10 +180,11 @@ class _Scan(NamedTuple):
     no_steady_state: jax.Array  # some sample (with good inputs) has no steady state
 
 
-def _count_crossings(p: Params, index: jax.Array, lo, hi, samples: int) -> _Scan:
-    """Stage 1: sample is_stable on [lo, hi] and find the grid cell of the first
-    change.  A ``fori_loop`` over the grid keeps the memory at a few arrays of the
-    batch shape, whatever ``samples`` is."""
+def _count_crossings(sample, lo, hi, samples: int) -> _Scan:
+    """Stage 1: sample the stability indicator ``sample(y) -> _Sample`` on [lo, hi]
+    and find the grid cell of the first change.  A ``fori_loop`` over the grid keeps
+    the memory at a few arrays of the batch shape, whatever ``samples`` is.  Shared
+    by the Note's fast path and the generic engine (``_boundary/model_search.py``)."""
     geometric = (lo > 0) & (hi > 10.0 * lo)
     false = jnp.zeros(lo.shape, dtype=bool)
     state = _Scan(
@@ -192,7 +194,7 @@ def _count_crossings(p: Params, index: jax.Array, lo, hi, samples: int) -> _Scan
 
     def body(k, st: _Scan) -> _Scan:
         y = _grid_point(lo, hi, geometric, k, samples)
-        s = _sample(p, index, y)
+        s = sample(y)
         change = (k > 0) & (s.stable != st.stable)
         first = change & (st.count == 0)
         return _Scan(
@@ -343,7 +345,7 @@ def _solve(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
     # inf or a reversed interval; its flag is INVALID_INPUT whatever it finds.
     lo = jnp.where(bracket_ok, lo, 1.0)
     hi = jnp.where(bracket_ok, hi, 2.0)
-    scan = _count_crossings(p, index, lo, hi, samples)
+    scan = _count_crossings(functools.partial(_sample, p, index), lo, hi, samples)
     one = bracket_ok & ~scan.bad_input & ~scan.no_steady_state & (scan.count == 1)
 
     def delta3(y):

@@ -1,0 +1,309 @@
+"""A user's model for the generic engine: a vector field f(t, x, p), its named
+parameters, and optionally declared structure (a closed-form equilibrium, parameters
+that enter the characteristic polynomial linearly).
+
+The engine's data flow is the Note's, made general:
+
+    Model -> equilibrium (_equilibrium/newton.py) -> Jacobian (_linearisation/jacobian.py)
+          -> characteristic polynomial (_spectrum/polynomial.py)
+          -> Hurwitz test (_stability/hurwitz.py) and roots (_spectrum/roots.py)
+          -> boundary (_boundary/model_search.py) -> sweep (_sweep/model_sweep.py)
+
+Every kernel is written for one parameter point and vmapped over the flattened batch
+(:func:`pointwise`), so a user's vector field only has to handle a single state
+vector, as diffrax's vector fields do.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .params import ParameterError
+
+Range = tuple[float, float] | tuple[float, float, bool]
+
+
+def _is_python_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _range_text(rng: Range) -> str:
+    lo, hi = rng[0], rng[1]
+    low_inclusive = rng[2] if len(rng) > 2 else True
+    return f"{'[' if low_inclusive else '('}{lo:g}, {hi:g}{']' if math.isfinite(hi) else ')'}"
+
+
+def _inside(value, rng: Range, xp=np):
+    """Elementwise: finite and inside the range (low end open where declared)."""
+    lo, hi = rng[0], rng[1]
+    low_inclusive = rng[2] if len(rng) > 2 else True
+    above = value >= lo if low_inclusive else value > lo
+    return xp.isfinite(value) & above & (value <= hi)
+
+
+@jax.tree_util.register_pytree_node_class
+class ModelParams:
+    """The parameters of a :class:`Model`, a JAX pytree: one leaf per parameter, in the
+    model's order, each a float or an array; the leaves broadcast together.  Index it
+    like a dict (``p["r"]``).  The model rides along as static data, so ``jit``,
+    ``vmap`` and ``grad`` see only the values."""
+
+    __slots__ = ("model", "_values")
+
+    def __init__(self, model: "Model", values: Mapping[str, Any]) -> None:
+        self.model = model
+        self._values = {name: values[name] for name in model.names}
+
+    # -- pytree protocol: unflattening never re-validates --
+    def tree_flatten(self):
+        return tuple(self._values[n] for n in self.model.names), self.model
+
+    @classmethod
+    def tree_unflatten(cls, model, children):
+        obj = object.__new__(cls)
+        obj.model = model
+        obj._values = dict(zip(model.names, children))
+        return obj
+
+    def __getitem__(self, name: str):
+        try:
+            return self._values[name]
+        except KeyError:
+            raise KeyError(
+                f"unknown parameter {name!r} of model {self.model.name!r}; "
+                f"parameters are {', '.join(self.model.names)}"
+            ) from None
+
+    def keys(self):
+        return self._values.keys()
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self._values)
+
+    def replace(self, **changes: Any) -> "ModelParams":
+        """A copy with some values replaced (not re-validated)."""
+        unknown = set(changes) - set(self.model.names)
+        if unknown:
+            raise TypeError(
+                f"unknown parameter(s) {sorted(unknown)} of model {self.model.name!r}; "
+                f"parameters are {self.model.names}"
+            )
+        return ModelParams.tree_unflatten(self.model, [changes.get(n, self._values[n]) for n in self.model.names])
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(np.broadcast_shapes(*(jnp.shape(v) for v in self._values.values())))
+
+    def broadcast(self) -> "ModelParams":
+        """Every value as a float64 array of the common shape."""
+        arrays = [jnp.asarray(v, dtype=jnp.float64) for v in self.tree_flatten()[0]]
+        return ModelParams.tree_unflatten(self.model, jnp.broadcast_arrays(*arrays))
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{n}={v!r}" for n, v in self._values.items())
+        return f"{self.model.name}.params({body})"
+
+
+class Model:
+    """A dynamical system dx/dt = f(t, x, p) for the generic stability engine.
+
+    Args:
+        name: a short name (labels, messages, sweep files).
+        vector_field: ``f(t, x, p) -> dx/dt`` for ONE state vector ``x`` of shape (n,)
+            and scalar parameters ``p`` (a :class:`ModelParams`, indexable ``p["r"]``);
+            diffrax's convention, autonomous (``t`` is passed as 0).
+        parameters: ``{name: default}``, the parameters in order.
+        initial_guess: ``p -> x0``, where the damped Newton solve for the steady state
+            starts (see :mod:`tetherjax._equilibrium.newton`).
+        equilibrium: ``p -> x_s`` or ``p -> (x_s, valid)``, the steady state in closed
+            form; used instead of Newton where given.
+        units: ``{parameter: unit}`` (text; default "1").
+        ranges: ``{parameter: (lo, hi)}`` or ``(lo, hi, low_inclusive)``, the allowed
+            values (default: any finite value).  Scalar :meth:`params` outside raise
+            :class:`~tetherjax.ParameterError`; batches give NaN and ``valid`` False.
+        state_names: names of the n state components (default x0, x1, ...).
+        linear: parameters that enter the characteristic polynomial linearly (declared
+            structure, e.g. the Note's λ): a sweep over such an axis computes the
+            polynomial once per point of the other axes and its linear part by one
+            forward-mode derivative.  Declared, not checked per point.
+        check: optional ``check(values: dict[str, float])`` raising ParameterError for
+            coupled conditions on scalar parameters (e.g. the Note's existence domain).
+        description: one line for documentation and Dataset attributes.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        vector_field: Callable[..., jax.Array],
+        parameters: Mapping[str, float],
+        *,
+        initial_guess: Callable[[ModelParams], jax.Array] | None = None,
+        equilibrium: Callable[[ModelParams], Any] | None = None,
+        units: Mapping[str, str] | None = None,
+        ranges: Mapping[str, Range] | None = None,
+        state_names: Sequence[str] | None = None,
+        linear: Sequence[str] = (),
+        check: Callable[[dict[str, float]], None] | None = None,
+        description: str = "",
+    ) -> None:
+        if not callable(vector_field):
+            raise TypeError("vector_field must be a callable f(t, x, p)")
+        if initial_guess is None and equilibrium is None:
+            raise TypeError("give initial_guess= (Newton starts there) or equilibrium= (closed form)")
+        if not parameters:
+            raise ValueError("a model needs at least one parameter")
+        self.name = str(name)
+        self.vector_field = vector_field
+        self.defaults = {str(k): float(v) for k, v in parameters.items()}
+        self.names: tuple[str, ...] = tuple(self.defaults)
+        self.initial_guess = initial_guess
+        self.closed_form = equilibrium
+        self.units = {n: "1" for n in self.names} | dict(units or {})
+        self.ranges: dict[str, Range] = {n: (-math.inf, math.inf) for n in self.names} | {
+            k: tuple(v) for k, v in (ranges or {}).items()  # type: ignore[misc]
+        }
+        self.linear = tuple(linear)
+        self.check = check
+        self.description = description
+        for group, label in ((self.units, "units"), (self.ranges, "ranges")):
+            extra = set(group) - set(self.names)
+            if extra:
+                raise ValueError(f"{label} name unknown parameter(s) {sorted(extra)} of {self.name!r}")
+        unknown_linear = set(self.linear) - set(self.names)
+        if unknown_linear:
+            raise ValueError(f"linear names unknown parameter(s) {sorted(unknown_linear)}")
+        defaults = ModelParams(self, self.defaults)
+        start = self.closed_form if self.closed_form is not None else self.initial_guess
+        shape = jax.eval_shape(lambda q: _state_only(start(q)), defaults)
+        if len(shape.shape) != 1:
+            raise ValueError(f"the steady state of {self.name!r} must be a 1-D state vector, got shape {shape.shape}")
+        self.n_states = int(shape.shape[0])
+        self.state_names = tuple(state_names) if state_names else tuple(f"x{i}" for i in range(self.n_states))
+        if len(self.state_names) != self.n_states:
+            raise ValueError(f"state_names has {len(self.state_names)} names for {self.n_states} states")
+
+    # Hash and compare by identity: a Model is static data of jitted kernels.
+    __hash__ = object.__hash__
+
+    def __repr__(self) -> str:
+        return f"Model({self.name!r}, n={self.n_states}, parameters={self.names})"
+
+    # ---------------------------------------------------------------- parameters
+    def params(self, **values: Any) -> ModelParams:
+        """The parameters with defaults for those not given.  Built from Python
+        numbers only, they are checked at once (ranges, then ``check``) and a value
+        outside raises :class:`~tetherjax.ParameterError` naming it; arrays are not
+        checked (the kernels return NaN and ``valid`` False there)."""
+        unknown = set(values) - set(self.names)
+        if unknown:
+            raise TypeError(
+                f"unknown parameter(s) {sorted(unknown)} of model {self.name!r}; "
+                f"parameters are {', '.join(self.names)}"
+            )
+        merged = {**self.defaults, **values}
+        if all(_is_python_number(v) for v in merged.values()):
+            self.check_scalar(merged)
+        return ModelParams(self, merged)
+
+    def check_scalar(self, values: Mapping[str, float]) -> None:
+        """Raise :class:`~tetherjax.ParameterError` for a scalar value outside its range."""
+        for name in self.names:
+            value = float(values[name])
+            if not bool(_inside(value, self.ranges[name], np)):
+                unit = self.units[name]
+                raise ParameterError(
+                    f"{name} = {value!r} {unit} is outside the allowed range "
+                    f"{_range_text(self.ranges[name])} {unit} (model {self.name!r})"
+                )
+        if self.check is not None:
+            self.check({n: float(values[n]) for n in self.names})
+
+    def inputs_valid(self, p: ModelParams) -> jax.Array:
+        """Pointwise: every parameter finite and inside its range."""
+        p = p.broadcast()
+        ok = jnp.ones(p.shape, dtype=bool)
+        for name in self.names:
+            ok = ok & _inside(p[name], self.ranges[name], jnp)
+        return ok
+
+    # ---------------------------------------------------------------- pipeline
+    def equilibrium(self, p: ModelParams):
+        """The steady state: :class:`~tetherjax._equilibrium.newton.ModelEquilibrium`
+        ``(state (..., n), valid (...))``."""
+        from .._equilibrium.newton import equilibrium
+
+        return equilibrium(self, p)
+
+    def jacobian(self, p: ModelParams) -> jax.Array:
+        """∂f/∂x at the steady state, (..., n, n), by forward-mode autodiff."""
+        from .._linearisation.jacobian import jacobian
+
+        return jacobian(self, p)
+
+    def characteristic_polynomial(self, p: ModelParams) -> jax.Array:
+        """det(s I - J), (..., n + 1), highest power first (leading 1)."""
+        from .._spectrum.polynomial import model_polynomial
+
+        return model_polynomial(self, p)
+
+    def eigenvalues(self, p: ModelParams) -> jax.Array:
+        """Eigenvalues of the Jacobian (..., n), by polynomial roots (every backend)."""
+        from .._spectrum.roots import model_eigenvalues
+
+        return model_eigenvalues(self, p)
+
+    def growth_rate(self, p: ModelParams) -> jax.Array:
+        """Largest real part of the eigenvalues (1/time); NaN where invalid."""
+        from .._spectrum.roots import model_growth_rate
+
+        return model_growth_rate(self, p)
+
+    def is_stable(self, p: ModelParams) -> jax.Array:
+        """Exact asymptotic stability by the Liénard-Chipart conditions (no eigenvalues)."""
+        from .._stability.hurwitz import model_is_stable
+
+        return model_is_stable(self, p)
+
+    def boundary_function(self, p: ModelParams, kind: str = "hopf") -> jax.Array:
+        """The boundary test function: Δ_{n-1} (``"hopf"``) or a_n (``"fold"``) of the
+        scaled characteristic polynomial; positive on the stable side."""
+        from .._stability.hurwitz import model_test_function
+
+        return model_test_function(self, p, kind)
+
+    def find_boundary(self, p: ModelParams, name: str, lo: Any, hi: Any, **kw: Any):
+        """The value of parameter ``name`` in [lo, hi] where stability changes, with
+        its kind (hopf or fold) and IFT gradients; see
+        :func:`tetherjax._boundary.model_search.find_boundary`."""
+        from .._boundary.model_search import find_boundary
+
+        return find_boundary(self, p, name, lo, hi, **kw)
+
+    def boundary_curve(self, p: ModelParams, x: str, y: str, x_values: Any, **kw: Any):
+        """The boundary y*(x) for many x at once; see
+        :func:`tetherjax._boundary.model_search.boundary_curve`."""
+        from .._boundary.model_search import boundary_curve
+
+        return boundary_curve(self, p, x, y, x_values, **kw)
+
+
+def _state_only(result: Any) -> jax.Array:
+    """The state of an equilibrium function's result, ``x_s`` or ``(x_s, valid)``."""
+    return result[0] if isinstance(result, tuple) else result
+
+
+def pointwise(fn: Callable[[ModelParams], Any], p: ModelParams) -> Any:
+    """Apply a one-point kernel ``fn(scalar params) -> pytree`` to every point of
+    ``p`` (vmapped over the flattened broadcast batch), keeping the batch shape as
+    the leading axes of every output leaf."""
+    p = p.broadcast()
+    shape = p.shape
+    flat = jax.tree.map(lambda v: v.reshape(-1), p)
+    out = jax.vmap(fn)(flat)
+    return jax.tree.map(lambda v: v.reshape(shape + v.shape[1:]), out)

@@ -1,0 +1,163 @@
+"""Characteristic polynomial det(s I - A) of a general real n x n matrix, computed
+stably: a diagonal balancing by powers of two (Parlett & Reinsch), a Householder
+reduction to upper Hessenberg form H (orthogonal, so backward stable), and La Budde's
+recurrence on H (Rehman & Ipsen, "La Budde's method for computing characteristic
+polynomials", 2011):
+
+    c₀ = 1,  c₁(s) = s - h₁₁,
+    c_i(s) = (s - h_ii) c_{i-1}(s) - Σ_{m=1}^{i-1} h_{i-m,i} β_i β_{i-1} ⋯ β_{i-m+1} c_{i-m-1}(s),
+
+β_i = h_{i,i-1}, c_n the characteristic polynomial.  Unlike Faddeev-LeVerrier (whose
+error grows with the norm of matrix powers) its error is bounded by the Hessenberg
+entries.  n is static (unrolled); the engine targets n <= 8 but nothing here limits n.
+
+For the stability tests the polynomial is also scaled to roots of order one,
+σ = s/ρ with ρ = max_k |a_k|^{1/k} (a positive factor per coefficient, so signs, the
+Hurwitz conditions and the zeros of the test functions are unchanged).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._linearisation.jacobian import jacobian_point
+from .._model.model import Model, ModelParams, pointwise
+
+BALANCE_SWEEPS = 4
+
+
+def balance(a: jax.Array) -> jax.Array:
+    """D⁻¹ A D with D diagonal, powers of two, equalising row and column norms
+    (a similarity: same polynomial, exactly; D carries no derivative)."""
+    n = a.shape[-1]
+    off = 1.0 - jnp.eye(n)
+    for _ in range(BALANCE_SWEEPS):
+        for i in range(n):
+            col = jnp.sum(jnp.abs(a[:, i]) * off[:, i])
+            row = jnp.sum(jnp.abs(a[i, :]) * off[i, :])
+            good = (col > 0) & (row > 0) & jnp.isfinite(col) & jnp.isfinite(row)
+            ratio = jnp.where(good, row / jnp.where(good, col, 1.0), 1.0)
+            f = jax.lax.stop_gradient(jnp.exp2(jnp.round(0.5 * jnp.log2(ratio))))
+            d = jnp.ones(n).at[i].set(f)
+            a = a * d[None, :] / d[:, None]
+    return a
+
+
+def hessenberg(a: jax.Array) -> jax.Array:
+    """Upper Hessenberg H = Qᵀ A Q by n - 2 Householder reflections."""
+    n = a.shape[-1]
+    h = a
+    idx = jnp.arange(n)
+    for k in range(n - 2):
+        x = jnp.where(idx > k, h[:, k], 0.0)
+        tail2 = jnp.sum(jnp.where(idx > k + 1, x * x, 0.0))
+        head = h[k + 1, k]
+        norm2 = tail2 + head * head
+        has = norm2 > 0
+        norm = jnp.where(has, jnp.sqrt(jnp.where(has, norm2, 1.0)), 0.0)
+        sign = jnp.where(head >= 0, 1.0, -1.0)
+        v = x.at[k + 1].add(sign * norm)
+        vv = jnp.sum(v * v)
+        beta = jnp.where(vv > 0, 2.0 / jnp.where(vv > 0, vv, 1.0), 0.0)
+        # H <- P H P, P = I - beta v vᵀ
+        h = h - beta * jnp.outer(v, v @ h)
+        h = h - beta * jnp.outer(h @ v, v)
+        # Entries below the subdiagonal of column k are zero in exact arithmetic.
+        h = h.at[:, k].set(jnp.where(idx > k + 1, 0.0, h[:, k]))
+    return h
+
+
+def la_budde(h: jax.Array) -> jax.Array:
+    """Coefficients of det(s I - H) for upper Hessenberg H, highest power first
+    (leading 1), by La Budde's recurrence."""
+    n = h.shape[-1]
+    polys = [jnp.zeros(n + 1).at[0].set(1.0)]  # lowest power first
+
+    def times_s(c):
+        return jnp.concatenate([jnp.zeros(1), c[:-1]])
+
+    for i in range(n):  # polys[i + 1] = det(s I - H[:i+1, :i+1])
+        c = times_s(polys[i]) - h[i, i] * polys[i]
+        beta = 1.0
+        for m in range(1, i + 1):
+            beta = beta * h[i - m + 1, i - m]
+            c = c - h[i - m, i] * beta * polys[i - m]
+        polys.append(c)
+    return polys[n][::-1]
+
+
+def minors_polynomial(a: jax.Array) -> jax.Array:
+    """det(s I - A) from the sums of principal minors, a_k = (-1)^k E_k(A), each
+    k x k minor by LU with partial pivoting: 2ⁿ - 1 small determinants (255 for
+    n = 8).  Unlike any orthogonal reduction it keeps the relative accuracy of small
+    coefficients that come from small entries (a_1 = -trace A exactly as summed from
+    the diagonal; the damping terms of a lightly damped system), which is what the
+    Hurwitz test functions of a lightly damped system need.  Highest power first."""
+    n = a.shape[-1]
+    coeffs = [jnp.ones(())]
+    for k in range(1, n + 1):
+        subsets = np.array(list(itertools.combinations(range(n), k)))
+        minors = a[subsets[:, :, None], subsets[:, None, :]]  # (C(n, k), k, k)
+        coeffs.append((-1.0) ** k * jnp.sum(jnp.linalg.det(minors)))
+    return jnp.stack(coeffs)
+
+
+METHODS = ("minors", "la_budde")
+DEFAULT_METHOD = "minors"
+"""The engine's polynomial: principal minors (exact structure, n <= 8 cheap) by
+default; La Budde's recurrence on the Hessenberg form on request (and beyond n = 10)."""
+
+
+def _polynomial(m: jax.Array, method: str = DEFAULT_METHOD) -> jax.Array:
+    if method == "minors" and m.shape[-1] <= 10:
+        return minors_polynomial(balance(m))
+    return la_budde(hessenberg(balance(m)))
+
+
+def characteristic_polynomial(a: jax.Array, method: str = DEFAULT_METHOD) -> jax.Array:
+    """det(s I - A) for real square matrices ``a`` (..., n, n): coefficients
+    (..., n + 1), highest power first, leading 1."""
+    fn = lambda m: _polynomial(m, method)  # noqa: E731
+    return jnp.vectorize(fn, signature="(n,n)->(k)")(a)
+
+
+def root_scale(coeffs: jax.Array) -> jax.Array:
+    """ρ = max_k |a_k|^{1/k} of a monic polynomial (highest first): every root has
+    |s| < 2ρ (Fujiwara), and the largest is of order ρ.  1 where all a_k = 0; no
+    derivative (a positive factor that changes no sign and no zero)."""
+    n = coeffs.shape[-1] - 1
+    k = jnp.arange(1, n + 1, dtype=jnp.float64)
+    mags = jnp.abs(coeffs[..., 1:])
+    safe = jnp.where(mags > 0, mags, 1.0)
+    powers = jnp.where(mags > 0, jnp.exp(jnp.log(safe) / k), 0.0)
+    rho = jnp.max(powers, axis=-1)
+    rho = jnp.where(jnp.isfinite(rho) & (rho > 0), rho, 1.0)
+    return jax.lax.stop_gradient(rho)
+
+
+def scaled(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(b, ρ): the monic polynomial in σ = s/ρ, b_k = a_k / ρ^k, and ρ."""
+    n = coeffs.shape[-1] - 1
+    rho = root_scale(coeffs)
+    powers = rho[..., None] ** jnp.arange(n + 1, dtype=jnp.float64)
+    return coeffs / powers, rho
+
+
+def polynomial_point(model: Model, p: ModelParams) -> tuple[jax.Array, jax.Array]:
+    """(coefficients of det(s I - J), valid) at ONE parameter point."""
+    jac, ok = jacobian_point(model, p)
+    safe = jnp.where(ok, jac, jnp.eye(jac.shape[-1]))
+    coeffs = _polynomial(safe)
+    return jnp.where(ok, coeffs, jnp.nan), ok
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def model_polynomial(model: Model, p: ModelParams) -> jax.Array:
+    """det(s I - J) of ``model`` at its steady state: ``p.shape + (n + 1,)``,
+    highest power first (1, 1/time, ..., 1/timeⁿ); NaN where invalid."""
+    return pointwise(lambda q: polynomial_point(model, q)[0], p)
