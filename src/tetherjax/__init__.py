@@ -89,6 +89,27 @@ from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
+# --- generic engine: any model f(t, x, p) (issue 17; _model/model.py ... models/) ---
+from ._boundary.model_search import BoundaryKind as BoundaryKind  # noqa: E402
+from ._boundary.model_search import ModelBoundary as ModelBoundary  # noqa: E402
+from ._boundary.model_search import ModelBoundaryCurve as ModelBoundaryCurve  # noqa: E402
+from ._equilibrium.newton import ModelEquilibrium as ModelEquilibrium  # noqa: E402
+from ._model.model import Model as Model  # noqa: E402
+from ._model.model import ModelParams as ModelParams  # noqa: E402
+
+
+def __getattr__(name: str):
+    # tetherjax.models (the shipped Model instances) is imported on first use, so
+    # that `import tetherjax` stays fast.
+    if name == "models":
+        import importlib
+
+        return importlib.import_module(".models", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# --- end generic engine ---
+
 try:
     __version__ = _metadata.version("tetherjax")
 except _metadata.PackageNotFoundError:  # running from a source tree without install

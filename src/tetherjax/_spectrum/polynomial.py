@@ -131,7 +131,7 @@ def root_scale(coeffs: jax.Array) -> jax.Array:
     |s| < 2ρ (Fujiwara), and the largest is of order ρ.  1 where all a_k = 0; no
     derivative (a positive factor that changes no sign and no zero)."""
     n = coeffs.shape[-1] - 1
-    k = jnp.arange(1, n + 1, dtype=jnp.float64)
+    k = jnp.arange(1, n + 1, dtype=jnp.float64).reshape((1,) * (coeffs.ndim - 1) + (n,))
     mags = jnp.abs(coeffs[..., 1:])
     safe = jnp.where(mags > 0, mags, 1.0)
     powers = jnp.where(mags > 0, jnp.exp(jnp.log(safe) / k), 0.0)
@@ -144,7 +144,8 @@ def scaled(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(b, ρ): the monic polynomial in σ = s/ρ, b_k = a_k / ρ^k, and ρ."""
     n = coeffs.shape[-1] - 1
     rho = root_scale(coeffs)
-    powers = rho[..., None] ** jnp.arange(n + 1, dtype=jnp.float64)
+    k = jnp.arange(n + 1, dtype=jnp.float64).reshape((1,) * (coeffs.ndim - 1) + (n + 1,))
+    powers = rho[..., None] ** k
     return coeffs / powers, rho
 
 

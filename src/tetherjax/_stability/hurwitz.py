@@ -81,7 +81,7 @@ def is_hurwitz(coeffs: jax.Array) -> jax.Array:
     return positive & minors
 
 
-def test_functions(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
+def boundary_tests(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(hopf, fold) test functions of the scaled polynomial: Δ_{n-1} and a_n."""
     b, _ = scaled(coeffs)
     return delta_n_minus_1(b), b[..., -1]
@@ -90,7 +90,7 @@ def test_functions(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
 def model_point(model: Model, p: ModelParams):
     """(coefficients, valid, stable, hopf test, fold test) at ONE parameter point."""
     coeffs, ok = polynomial_point(model, p)
-    hopf, fold = test_functions(coeffs)
+    hopf, fold = boundary_tests(coeffs)
     stable = ok & is_hurwitz(coeffs)
     return coeffs, ok, stable, jnp.where(ok, hopf, jnp.nan), jnp.where(ok, fold, jnp.nan)
 

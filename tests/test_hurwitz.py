@@ -1,0 +1,116 @@
+"""The generic spectrum and stability kernels on random matrices and polynomials
+(tetherjax._spectrum.polynomial, _spectrum.roots, _stability.hurwitz).
+
+Evidence: numpy.poly / LAPACK eigenvalues for the characteristic polynomial and the
+roots; the Liénard-Chipart classification against the signs of the real parts of the
+known roots of random polynomials of orders 2-8, disagreement allowed only inside a
+stated round-off band; the roots' custom JVP against central finite differences.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tetherjax  # noqa: F401  (float64)
+from tetherjax._spectrum.polynomial import characteristic_polynomial, hessenberg, la_budde
+from tetherjax._spectrum.roots import polynomial_roots
+from tetherjax._stability.hurwitz import hurwitz_determinants, is_hurwitz, boundary_tests
+
+ORDERS = range(2, 9)
+
+BAND = 1e-8
+"""Round-off band of the classification: a polynomial whose closest root to the
+imaginary axis has |Re s| < BAND * max |s| may be classified either way.  It is the
+band of the coefficients themselves (numpy.poly of roots of moduli 0.1..10 rounds
+them, which moves the roots): measured on these seeds, the widest disagreement is
+at 1.1e-9 (n = 8), below 1e-11 for n <= 5."""
+
+
+def random_roots(rng, n, count):
+    """Roots of real polynomials of degree n: conjugate pairs and real roots, real
+    parts log-uniform over 1e-12..1 in magnitude (half of them positive), moduli
+    0.1..10: many polynomials are within round-off of the boundary."""
+    roots = np.zeros((count, n), complex)
+    for i in range(count):
+        k = 0
+        while k < n:
+            re = 10 ** rng.uniform(-12, 0) * rng.choice([-1.0, 1.0], p=[0.7, 0.3])
+            if n - k >= 2 and rng.random() < 0.6:
+                im = rng.uniform(0.1, 10)
+                roots[i, k : k + 2] = [re + 1j * im, re - 1j * im]
+                k += 2
+            else:
+                roots[i, k] = re
+                k += 1
+    return roots
+
+
+@pytest.mark.parametrize("n", [2, 5, 8])
+def test_polynomial_of_random_matrices_matches_numpy_poly(n):
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(300, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(300, 1, 1))
+    ref = np.array([np.poly(m) for m in a])
+    scale = np.abs(np.linalg.eigvals(a)).max(-1)[:, None] ** np.arange(n + 1)
+    for method in ("minors", "la_budde"):
+        c = np.asarray(characteristic_polynomial(jnp.asarray(a), method))
+        assert np.max(np.abs(c - ref) / scale) < 1e-12, method
+
+
+def test_la_budde_on_hessenberg_keeps_the_spectrum():
+    rng = np.random.default_rng(1)
+    a = jnp.asarray(rng.normal(size=(8, 8)))
+    h = np.asarray(hessenberg(a))
+    assert np.max(np.abs(np.tril(h, -2))) == 0.0
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(h)),
+                               np.sort_complex(np.linalg.eigvals(np.asarray(a))), atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(np.asarray(la_budde(jnp.asarray(h))), np.poly(np.asarray(a)), atol=1e-11)
+
+
+@pytest.mark.parametrize("n", ORDERS)
+def test_hurwitz_classification_against_roots(n):
+    rng = np.random.default_rng(100 + n)
+    roots = random_roots(rng, n, 2000)
+    coeffs = np.real(np.array([np.poly(r) for r in roots]))
+    stable = np.all(roots.real < 0, axis=-1)
+    margin = np.min(np.abs(roots.real), axis=-1) / np.abs(roots).max(-1)
+    got = np.asarray(is_hurwitz(jnp.asarray(coeffs)))
+    wrong = got != stable
+    assert not np.any(wrong & (margin > BAND)), margin[wrong].max()
+    assert stable.sum() > 100 and (~stable).sum() > 100  # both classes well represented
+
+
+@pytest.mark.parametrize("n", [3, 4, 8])
+def test_roots_match_lapack(n):
+    rng = np.random.default_rng(200 + n)
+    a = rng.normal(size=(500, n, n))
+    c = characteristic_polynomial(jnp.asarray(a))
+    got = np.asarray(polynomial_roots(c))
+    ref = np.linalg.eigvals(a)
+    # Each reference eigenvalue has a root within 1e-10 of the spectral radius.
+    dist = np.abs(ref[:, :, None] - got[:, None, :]).min(-1) / np.abs(ref).max(-1, keepdims=True)
+    assert np.max(dist) < 1e-10
+    assert np.all(np.diff(got.real, axis=-1) <= 1e-12 * np.abs(ref).max(-1, keepdims=True))
+
+
+def test_roots_jvp_against_finite_differences():
+    rng = np.random.default_rng(7)
+    c = jnp.asarray(np.poly(rng.normal(size=(6, 6))))
+    dc = jnp.asarray(np.concatenate([[0.0], rng.normal(size=6)]))
+    _, tangent = jax.jvp(polynomial_roots, (c,), (dc,))
+    h = 1e-6
+    fd = (polynomial_roots(c + h * dc) - polynomial_roots(c - h * dc)) / (2 * h)
+    np.testing.assert_allclose(np.asarray(tangent), np.asarray(fd), rtol=1e-6, atol=1e-8)
+
+
+def test_test_functions_vanish_on_the_boundary():
+    # s⁴ + ... with roots ±2i (Hopf) and -1, -3: Δ3 = 0; with a root at 0: a_n = 0.
+    hopf = np.real(np.poly([2j, -2j, -1.0, -3.0]))
+    fold = np.real(np.poly([0.0, -1.0, -1 + 1j, -1 - 1j]))
+    h, _ = boundary_tests(jnp.asarray(hopf))
+    _, f = boundary_tests(jnp.asarray(fold))
+    assert abs(float(h)) < 1e-13 and abs(float(f)) < 1e-15
+    d = np.asarray(hurwitz_determinants(jnp.asarray(np.real(np.poly([-1.0, -2.0, -3.0])))))
+    np.testing.assert_allclose(d, [6.0, 6 * 11 - 6, 6.0 * (6 * 11 - 6)], rtol=1e-13)
