@@ -309,6 +309,7 @@ def sweep(
     attrs: Mapping[str, Any] | None = None,
     devices: int | Sequence[Any] | None = None,
     store: str | os.PathLike[str] | None = None,
+    model: Any = None,
 ) -> "xr.Dataset":
     """Evaluate the stability kernels over the grid spanned by 1-D parameter axes.
 
@@ -353,9 +354,22 @@ def sweep(
           broadcasts them where needed) and are evaluated at the steady state, which
           exists independently of λ.
 
+        model: a :class:`tetherjax.Model` (e.g. ``tetherjax.models.reel``): sweep its
+            parameters through the generic engine instead (``valid``, ``stable``,
+            ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`).
+
         Global attributes record the fixed parameters (``fixed_<field>``, and
         ``fixed_parameters`` as text), the swept fields and the tetherjax version.
     """
+    if model is not None:
+        # A user's model (tetherjax.Model): its own per-point kernel, in bounded
+        # chunks; see tetherjax._sweep.model_sweep (stores and devices: Note only).
+        if store is not None or devices is not None:
+            raise ValueError("store= and devices= are not supported with model= yet")
+        from .model_sweep import model_sweep
+
+        return model_sweep(model, axes, fixed, quantities, quiet=quiet,
+                           chunk_size=chunk_size, spacing=spacing, attrs=attrs)  # fmt: skip
     axes = _check_axes(axes)
     fixed_values = _check_fixed(fixed, axes)
     wanted = _check_quantities(quantities)

@@ -1,0 +1,211 @@
+"""Sweeps of any :class:`~tetherjax.Model`: the generic per-point kernel over an N-D
+grid built inside jitted code from 1-D axes, in bounded chunks, into the same kind of
+:class:`xarray.Dataset` as the Note's sweeps (``tj.sweep(axes, fixed, model=model)``).
+
+Declared structure is used, not special cases: if a parameter the model declares
+``linear`` (its characteristic polynomial is affine in it, and the steady state does
+not depend on it, as the Note's λ) is a swept axis, the polynomial and its slope in
+that parameter (one forward-mode derivative) are computed once per point of the
+*other* axes, and the Liénard-Chipart test is a cheap broadcast over that axis, as the
+Note's fast path does for λ.  ``tests/test_model_sweep.py`` checks that the hoisted and
+the pointwise results agree.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model.model import Model, ModelParams, pointwise
+from .._spectrum.polynomial import polynomial_point
+from .._spectrum.roots import eigenvalues_point
+from .._stability.hurwitz import is_hurwitz, model_point
+
+MODEL_QUANTITIES: dict[str, tuple[str | None, str]] = {
+    "growth_rate": ("1/time", "largest real part of the eigenvalues of the Jacobian at the steady state"),
+    "stable": (None, "exactly stable: Liénard-Chipart on the characteristic polynomial"),
+    "hopf": ("1", "Hopf test function Δ_{n-1} of the scaled characteristic polynomial (> 0 stable side)"),
+    "valid": (None, "a steady state was found and every parameter is in its range"),
+}
+
+DEFAULT_CHUNK = 1 << 14
+
+
+def _check(model: Model, axes, fixed, quantities):
+    if not isinstance(axes, Mapping) or not axes:
+        raise ValueError("axes must be a non-empty mapping {parameter: 1-D array}")
+    out = {}
+    for name, values in axes.items():
+        if name not in model.names:
+            raise ValueError(f"axis {name!r} is not a parameter of model {model.name!r}; parameters are {', '.join(model.names)}")
+        array = np.asarray(values, dtype=np.float64)
+        if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)):
+            raise ValueError(f"axis {name!r} must be a non-empty 1-D array of finite numbers")
+        out[name] = array
+    fixed = dict(fixed or {})
+    for name, value in fixed.items():
+        if name not in model.names:
+            raise ValueError(f"fixed {name!r} is not a parameter of model {model.name!r}; parameters are {', '.join(model.names)}")
+        if name in out:
+            raise ValueError(f"parameter {name!r} is both swept (an axis) and fixed")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ValueError(f"fixed {name} must be a real number, got {value!r}")
+    values = {n: float(fixed.get(n, model.defaults[n])) for n in model.names if n not in out}
+    # Ranges of the fixed values (the coupled check needs every value: not here).
+    probe = {**model.defaults, **values}
+    for n in values:
+        single = dict(model.defaults)
+        single[n] = probe[n]
+        from .._model.model import _inside, _range_text  # noqa: PLC0415
+        from .._model.params import ParameterError  # noqa: PLC0415
+
+        if not bool(_inside(probe[n], model.ranges[n], np)):
+            raise ParameterError(
+                f"fixed {n} = {probe[n]!r} {model.units[n]} is outside the allowed range "
+                f"{_range_text(model.ranges[n])} {model.units[n]} (model {model.name!r})"
+            )
+    if quantities is None:
+        wanted = frozenset(MODEL_QUANTITIES)
+    else:
+        if isinstance(quantities, str):
+            quantities = [quantities]
+        for q in quantities:
+            if q not in MODEL_QUANTITIES:
+                raise ValueError(f"unknown quantity {q!r}; model sweeps compute {', '.join(MODEL_QUANTITIES)}")
+        wanted = frozenset(quantities) | {"valid"}
+    return out, values, wanted
+
+
+@functools.partial(jax.jit, static_argnames=("model", "other", "other_shape", "inner", "m", "wanted"))
+def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, inner, m, wanted):
+    """Points first .. first + m - 1 of the other axes, times the whole inner axis."""
+    n_outer = math.prod(other_shape)
+    flat = jnp.minimum(first + jnp.arange(m), n_outer - 1)
+    index = jnp.unravel_index(flat, other_shape) if other_shape else ()
+    n_in = inner_axis.shape[0]
+    shape = (m, n_in)
+    values = {}
+    for name, axis, i in zip(other, other_axes, index):
+        values[name] = jnp.broadcast_to(axis[i][:, None], shape)
+    for name, v in fixed.items():
+        values[name] = jnp.broadcast_to(v, shape)
+    if inner is not None:
+        values[inner] = jnp.broadcast_to(inner_axis[None, :], shape)
+    p = ModelParams(model, values)
+    out = {}
+    hoist = inner is not None and inner in model.linear
+    if hoist:
+        base = model.defaults[inner]
+        p0 = ModelParams(model, {n: (v[:, 0] if n != inner else jnp.full((m,), base)) for n, v in values.items()})
+
+        def poly(q):
+            return polynomial_point(model, q)
+
+        def one(q):
+            tangent = ModelParams.tree_unflatten(model, [jnp.ones_like(q[n]) if n == inner else jnp.zeros_like(q[n]) for n in model.names])
+            (c0, ok), (c1, _) = jax.jvp(poly, (q,), (tangent,))
+            return c0, c1, ok
+
+        c0, c1, ok0 = pointwise(one, p0)
+        coeffs = c0[:, None, :] + (inner_axis[None, :, None] - base) * c1[:, None, :]
+        in_range = pointwise(model.inputs_valid, p)
+        valid = ok0[:, None] & in_range
+        out["valid"] = valid
+        if "stable" in wanted:
+            out["stable"] = valid & is_hurwitz(coeffs)
+        if "hopf" in wanted:
+            from .._stability.hurwitz import boundary_tests  # noqa: PLC0415
+
+            out["hopf"] = jnp.where(valid, boundary_tests(coeffs)[0], jnp.nan)
+    else:
+
+        def one(q):
+            _, ok, stable, hopf, _ = model_point(model, q)
+            return ok, stable, hopf
+
+        ok, stable, hopf = pointwise(one, p)
+        out["valid"] = ok
+        if "stable" in wanted:
+            out["stable"] = stable
+        if "hopf" in wanted:
+            out["hopf"] = hopf
+    if "growth_rate" in wanted:
+        out["growth_rate"] = pointwise(lambda q: jnp.max(eigenvalues_point(model, q)[0].real), p)
+    return out
+
+
+def model_sweep(
+    model: Model,
+    axes: Mapping[str, Any],
+    fixed: Mapping[str, float] | None = None,
+    quantities: Iterable[str] | str | None = None,
+    *,
+    quiet: bool = False,
+    chunk_size: int | None = None,
+    spacing: Mapping[str, str] | None = None,
+    attrs: Mapping[str, Any] | None = None,
+):
+    """Evaluate ``model``'s stability over the grid of 1-D ``axes`` (see
+    :func:`tetherjax.sweep` with ``model=``); returns an :class:`xarray.Dataset`
+    with ``valid``, ``stable``, ``growth_rate`` (1/time) and ``hopf`` (Δ_{n-1})."""
+    import xarray as xr
+
+    from .. import __version__
+    from .engine import _progress, infer_spacing
+
+    axes, fixed_values, wanted = _check(model, axes, fixed, quantities)
+    names = tuple(axes)
+    linear = [n for n in names if n in model.linear]
+    inner = linear[0] if linear else None
+    other = tuple(n for n in names if n != inner)
+    other_shape = tuple(axes[n].size for n in other)
+    n_outer = math.prod(other_shape)
+    inner_axis = axes[inner] if inner else np.zeros(1)
+    chunk = int(chunk_size or DEFAULT_CHUNK)
+    m = max(1, min(n_outer, chunk // inner_axis.size))
+    static = dict(model=model, other=other, other_shape=other_shape, inner=inner, m=m,
+                  wanted=frozenset(wanted))  # fmt: skip
+    fixed_j = {n: jnp.float64(v) for n, v in fixed_values.items()}
+    other_j = tuple(jnp.asarray(axes[n]) for n in other)
+    inner_j = jnp.asarray(inner_axis)
+    host = {q: np.empty((n_outer, inner_axis.size), bool if MODEL_QUANTITIES[q][0] is None else np.float64) for q in wanted}
+    with _progress(n_outer * inner_axis.size, quiet, 1) as bar:
+        for first in range(0, n_outer, m):
+            res = jax.device_get(_chunk(first, other_j, inner_j, fixed_j, **static))
+            k = min(m, n_outer - first)
+            for q in wanted:
+                host[q][first : first + k] = res[q][:k]
+            bar.update(k * inner_axis.size)
+
+    def arrange(a):
+        a = a.reshape(other_shape + (inner_axis.size,))
+        if inner is None:
+            return a.reshape(other_shape)
+        return np.moveaxis(a, -1, names.index(inner))
+
+    spacing = dict(spacing or {})
+    coords = {n: (n, axes[n], {"units": model.units[n], "long_name": n,
+                               "spacing": spacing.get(n) or infer_spacing(axes[n])}) for n in names}  # fmt: skip
+    data = {}
+    for q in MODEL_QUANTITIES:
+        if q in wanted:
+            units, long_name = MODEL_QUANTITIES[q]
+            data[q] = (names, arrange(host[q]), {"long_name": long_name} | ({} if units is None else {"units": units}))
+    ds_attrs = {
+        "title": f"{model.name} stability sweep over " + ", ".join(names),
+        "source": f"tetherjax generic engine, model {model.name!r}" + (f": {model.description}" if model.description else ""),
+        "model": model.name,
+        "tetherjax_version": __version__,
+        "swept": " ".join(names),
+        "fixed_parameters": "; ".join(f"{n} = {v:.10g} {model.units[n]}" for n, v in fixed_values.items()),
+    }
+    for n, v in fixed_values.items():
+        ds_attrs[f"fixed_{n}"] = v
+    ds_attrs.update(attrs or {})
+    return xr.Dataset(data, coords, ds_attrs)
