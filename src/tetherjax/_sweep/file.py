@@ -418,6 +418,12 @@ def run_sweep_file(
     path = Path(path)
     out_dir = Path(out_dir)
     text, data = read_sweep_toml(path)
+    if "model" in data:  # a user's tetherjax.Model: tetherjax._sweep.model_file
+        if store is not None or devices is not None:
+            raise SweepFileError(f"{path}: --store and --devices are not supported for model sweeps yet")
+        from .model_file import run_model_sweep_file
+
+        return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size)
     if is_system_sweep(data):
         if store is not None or devices is not None:
             raise SweepFileError(

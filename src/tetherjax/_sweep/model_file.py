@@ -1,0 +1,107 @@
+"""Sweep files of a user's model: ``model = "package.module:attribute"`` at the top of
+a sweep file names a :class:`~tetherjax.Model`; its parameters are then the axes and
+fixed values (same schema and errors as the Note's files, :mod:`tetherjax._sweep.file`)."""
+
+from __future__ import annotations
+
+import importlib
+import time
+from pathlib import Path
+from typing import Any
+
+from .file import (
+    NAME_PATTERN,
+    SweepFileError,
+    SweepRun,
+    _Checker,
+    _parse_axis,
+    _parse_plot,
+    write_netcdf,
+)
+
+MODEL_TOP_KEYS = ("name", "description", "model", "quantities", "fixed", "axes", "plot")
+
+
+def resolve_model(spec: str):
+    """The :class:`~tetherjax.Model` named ``"package.module:attribute"``."""
+    from .._model.model import Model
+
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"model {spec!r} must be 'package.module:attribute'")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"model {spec!r}: cannot import {module_name!r} ({exc})") from None
+    try:
+        model = getattr(module, attr)
+    except AttributeError:
+        raise ValueError(f"model {spec!r}: module {module_name!r} has no attribute {attr!r}") from None
+    if not isinstance(model, Model):
+        raise ValueError(f"model {spec!r} is a {type(model).__name__}, not a tetherjax.Model")
+    return model
+
+
+class _ModelChecker(_Checker):
+    def __init__(self, path: Path, model) -> None:
+        super().__init__(path)
+        self.model = model
+
+    def field(self, name: str, key: str) -> None:
+        if name not in self.model.names:
+            raise self.error(key, f"{name!r} is not a parameter of model {self.model.name!r}; "
+                                  f"parameters are {', '.join(self.model.names)}")  # fmt: skip
+
+
+def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
+                         quiet: bool, chunk_size: int | None) -> SweepRun:  # fmt: skip
+    """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``."""
+    from .._output.maps import plot_map
+    from .model_sweep import MODEL_QUANTITIES, model_sweep
+
+    c = _Checker(path)
+    c.keys(data, "", MODEL_TOP_KEYS)
+    try:
+        model = resolve_model(c.string(data["model"], "model"))
+    except ValueError as exc:
+        raise c.error("model", str(exc)) from None
+    c = _ModelChecker(path, model)
+    name = c.string(data.get("name", path.stem), "name")
+    if not NAME_PATTERN.fullmatch(name):
+        raise c.error("name", f"{name!r} must be a file name (letters, digits, '.', '_', '-')")
+    axes_table = c.table(data.get("axes", {}), "axes")
+    if not axes_table:
+        raise c.error("axes", f"give at least one [axes.NAME] table (NAME one of {', '.join(model.names)})")
+    axes, spacing = {}, {}
+    for n, table in axes_table.items():
+        axes[n], s = _parse_axis(c, n, table)
+        if s:
+            spacing[n] = s
+    fixed = {}
+    for n, value in c.table(data.get("fixed", {}), "fixed").items():
+        c.field(n, f"fixed.{n}")
+        fixed[n] = c.number(value, f"fixed.{n}")
+    quantities = None
+    if "quantities" in data:
+        raw = data["quantities"]
+        if not isinstance(raw, list) or not raw:
+            raise c.error("quantities", f"must be a non-empty array of names from {', '.join(MODEL_QUANTITIES)}")
+        quantities = tuple(c.string(q, f"quantities[{i}]", tuple(MODEL_QUANTITIES)) for i, q in enumerate(raw))
+    computed = tuple(q for q in MODEL_QUANTITIES if quantities is None or q in quantities or q == "valid")
+    plot = _parse_plot(c, data.get("plot"), tuple(axes), computed)
+    attrs = {"sweep_name": name, "sweep_file": str(path), "sweep_file_contents": text,
+             "model_spec": data["model"]}  # fmt: skip
+    if data.get("description"):
+        attrs["description"] = c.string(data["description"], "description")
+    start = time.perf_counter()
+    try:
+        ds = model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
+                         spacing=spacing, attrs=attrs)  # fmt: skip
+    except ValueError as exc:
+        raise SweepFileError(f"{path}: {exc}") from None
+    seconds = time.perf_counter() - start
+    out_dir.mkdir(parents=True, exist_ok=True)
+    nc_path = write_netcdf(ds, out_dir / f"{name}.nc")
+    png_path = out_dir / f"{name}.png"
+    plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
+    return SweepRun(ds, nc_path, png_path, seconds)
