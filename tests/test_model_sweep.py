@@ -1,0 +1,70 @@
+"""Model sweeps, sweep files and the model-boundary command (tetherjax._sweep.model_sweep,
+_sweep.model_file, _cli.model_boundary)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tetherjax as tj
+from tetherjax._cli.main import main
+from tetherjax.models import note
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_note_model_sweep_hoisted_lambda_matches_fast_path_and_pointwise():
+    axes = {"lam": np.geomspace(1e-6, 1e-3, 40), "ea_m": np.geomspace(1.0, 1e3, 12)}
+    hoisted = tj.sweep(axes, {}, ["stable", "growth_rate", "hopf"], model=note, quiet=True)
+    fast = tj.sweep(axes, {}, ["stable", "growth_rate"], quiet=True)
+    assert np.array_equal(hoisted.stable.values, fast.stable.values)
+    np.testing.assert_allclose(hoisted.growth_rate.values, fast.growth_rate.values, rtol=1e-9, atol=1e-15)
+    # The same grid with λ not hoisted (λ fixed per sweep, one sweep per value).
+    lam = float(axes["lam"][7])
+    single = tj.sweep({"ea_m": axes["ea_m"]}, {"lam": lam}, ["stable", "hopf"], model=note, quiet=True)
+    assert np.array_equal(single.stable.values, hoisted.stable.values[7])
+    np.testing.assert_allclose(single.hopf.values, hoisted.hopf.values[7], rtol=1e-9)
+
+
+def test_model_sweep_file_and_cli(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    assert main(["sweep", str(ROOT / "examples" / "lorenz.toml"), "--out", str(tmp_path)]) == 0
+    import xarray as xr
+
+    ds = xr.open_dataset(tmp_path / "lorenz.nc")
+    sigma, r = np.meshgrid(ds.sigma.values, ds.r.values, indexing="ij")
+    r_h = sigma * (sigma + 8 / 3 + 3) / (sigma - 8 / 3 - 1)
+    clear = np.abs(r - r_h) > 1e-9 * r_h
+    assert np.array_equal(ds.stable.values[clear], (r < r_h)[clear])
+    assert (tmp_path / "lorenz.png").stat().st_size > 0
+    capsys.readouterr()
+    code = main(["model-boundary", "--model", "user_models:lorenz", "--solve-for", "r",
+                 "--lo", "2", "--hi", "100", "--json"])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["kind"] == "hopf"
+    np.testing.assert_allclose(out["value"], 10 * (10 + 8 / 3 + 3) / (10 - 8 / 3 - 1), rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--model", "no_such_module:x", "--solve-for", "r", "--lo", "1", "--hi", "2"], "cannot import"),
+        (["--model", "tetherjax.models:reel", "--solve-for", "q", "--lo", "1", "--hi", "2"], "not a parameter"),
+        (["--model", "tetherjax.models:reel", "--solve-for", "k_v", "--lo", "1", "--hi", "2",
+          "--set", "tau=-1"], "tau = -1.0 s is outside"),  # fmt: skip
+    ],
+)
+def test_model_boundary_cli_refuses_bad_input(argv, message, capsys):
+    assert main(["model-boundary", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_model_sweep_file_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\nmodel = "tetherjax.models:reel"\n[axes.k_q]\nstart = 0\nstop = 1\nnum = 3\n')
+    with pytest.raises(tj.SweepFileError, match="axes.k_q: 'k_q' is not a parameter of model 'reel'"):
+        tj.run_sweep_file(bad, tmp_path)
