@@ -89,6 +89,13 @@ from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
+# --- hardening (issue 11): model assumptions, store verification ---
+from ._equilibrium.steady_state import MAX_TETHER_TO_RADIUS as MAX_TETHER_TO_RADIUS  # noqa: E402
+from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # noqa: E402
+from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E402
+from ._sweep.store import StoreVerification as StoreVerification  # noqa: E402
+from ._sweep.store import verify_store as verify_store  # noqa: E402
+# --- end hardening ---
 # --- generic engine: any model f(t, x, p) (issue 17; _model/model.py ... models/) ---
 from ._boundary.model_search import BoundaryKind as BoundaryKind  # noqa: E402
 from ._boundary.model_search import ModelBoundary as ModelBoundary  # noqa: E402

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from .._equilibrium.steady_state import equilibrium
 from .._linearisation.state_matrix import LinearCoefficients, linear_coefficients, state_matrix
 from .._model.params import Params
+from .roots import aberth_roots
 
 BAIRSTOW_STEPS = 2
 """Newton (Bairstow) steps polishing Ferrari's split of the quartic.  Ferrari's form is
@@ -222,37 +223,13 @@ def split_residual(a: Polynomial, s: QuadraticSplit) -> jax.Array:
 SPLIT_TOLERANCE = 1e-11
 """Relative residual of the split above which the robust path is taken."""
 
-ABERTH_STEPS = 40
-
-
 def _aberth_roots(a: Polynomial) -> jax.Array:
-    """All four roots by the Aberth-Ehrlich simultaneous iteration: slow but globally
-    convergent, used only where the closed-form split leaves a residual."""
-    coeffs = [jax.lax.complex(c, jnp.zeros_like(c)) for c in (a.a3, a.a2, a.a1, a.a0)]
-    c3, c2, c1, c0 = (c[..., None] for c in coeffs)
-    radius = jnp.maximum(
-        jnp.maximum(jnp.abs(a.a3), jnp.sqrt(jnp.abs(a.a2))),
-        jnp.maximum(jnp.cbrt(jnp.abs(a.a1)), jnp.sqrt(jnp.sqrt(jnp.abs(a.a0)))),
-    )
-    radius = jnp.where(radius > 0, radius, 1.0)
-    angles = jnp.array([0.4, 0.4 + jnp.pi / 2, 0.4 + jnp.pi, 0.4 + 1.5 * jnp.pi])
-    start = jax.lax.complex(jnp.cos(angles), jnp.sin(angles))
-    start = jnp.broadcast_to(start, radius.shape + (4,))
-    z = radius[..., None].astype(start.dtype) * start
-    eye = jnp.broadcast_to(jnp.eye(4, dtype=bool), radius.shape + (4, 4))
-
-    def step(_, z):
-        value = (((z + c3) * z + c2) * z + c1) * z + c0
-        slope = ((4.0 * z + 3.0 * c3) * z + 2.0 * c2) * z + c1
-        slope = jnp.where(slope == 0, jnp.ones_like(slope), slope)
-        w = value / slope
-        diff = z[..., :, None] - z[..., None, :]
-        inv = jnp.where(eye, jnp.zeros_like(diff), 1.0 / jnp.where(eye, jnp.ones_like(diff), diff))
-        denom = 1.0 - w * jnp.sum(inv, axis=-1)
-        denom = jnp.where(denom == 0, jnp.ones_like(denom), denom)
-        return z - w / denom
-
-    return jax.lax.fori_loop(0, ABERTH_STEPS, step, z)
+    """All four roots by the Aberth-Ehrlich simultaneous iteration of the generic
+    engine (:func:`tetherjax._spectrum.roots.aberth_roots`, one implementation for
+    every degree): slow but globally convergent, used only where the closed-form
+    split leaves a residual."""
+    coeffs = jnp.stack([jnp.ones_like(a.a3), a.a3, a.a2, a.a1, a.a0], axis=-1)
+    return aberth_roots(coeffs)
 
 
 def _split_from_roots(a: Polynomial, roots: jax.Array, steps: int) -> QuadraticSplit:

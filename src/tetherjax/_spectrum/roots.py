@@ -66,6 +66,13 @@ def _aberth(b: jax.Array) -> jax.Array:
     return z
 
 
+def aberth_roots(coeffs: jax.Array) -> jax.Array:
+    """All n roots of the monic polynomials ``coeffs`` (..., n + 1), highest first,
+    unordered and without a custom derivative (for callers that define their own)."""
+    b, rho = scaled(coeffs)
+    return jnp.vectorize(_aberth, signature="(k)->(n)")(b) * rho[..., None].astype(jnp.complex128)
+
+
 def _ordered(z: jax.Array) -> jax.Array:
     """Roots by decreasing real part, ties (conjugate pairs) with Im > 0 first."""
     order = jnp.lexsort((-z.imag, -z.real))
@@ -77,8 +84,7 @@ def polynomial_roots(coeffs: jax.Array) -> jax.Array:
     """All n roots of the real monic polynomial ``coeffs`` (..., n + 1), highest
     power first: complex (..., n), ordered by decreasing real part (a conjugate
     pair: Im > 0 first)."""
-    b, rho = scaled(coeffs)
-    roots = jnp.vectorize(_aberth, signature="(k)->(n)")(b) * rho[..., None].astype(jnp.complex128)
+    roots = aberth_roots(coeffs)
     return jnp.vectorize(_ordered, signature="(n)->(n)")(roots)
 
 
