@@ -151,6 +151,10 @@ def load_sweep_file(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file of the Note's groups (see the module docstring)."""
     path = Path(path)
     text, data = read_sweep_toml(path)
+    if "model" in data:  # a user's tetherjax.Model (tetherjax._sweep.model_file)
+        from .model_file import parse_model_sweep
+
+        return parse_model_sweep(Path(path), data, text)[1]
     if is_system_sweep(data):
         raise SweepFileError(
             f"{path}: has a [system] or [atmosphere] table: it is a physical-system sweep, "
@@ -293,6 +297,8 @@ def _check_range(c: _Checker, name: str, values: np.ndarray, key: str) -> None:
     """One rule for every value of a sweep file, fixed or on an axis: it must lie in
     its field's own range (``tetherjax.Params``); the coupled conditions (a steady
     state exists) are left to the sweep, which marks such points invalid."""
+    if hasattr(c, "check_range"):  # a model's sweep file: the model's own ranges
+        return c.check_range(name, values, key)
     for v in values:
         if not _in_range(name, float(v)):
             unit = UNITS[name]
@@ -642,7 +648,7 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     if no_state:
         lines.append("  no point of this sweep has a steady state (the map says so): "
                      "check the fixed values (e.g. EA/m > 3 ω² l0)")
-        computed = n if run.points_computed is None else run.points_computed
+    computed = n if run.points_computed is None else run.points_computed
     rate = computed / run.seconds if run.seconds > 0 else float("inf")
     where = f" on {run.devices} devices" if run.devices > 1 else ""
     # Honest timing: computing (JIT compilation included: on small sweeps it is most

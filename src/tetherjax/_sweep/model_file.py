@@ -52,12 +52,20 @@ class _ModelChecker(_Checker):
             raise self.error(key, f"{name!r} is not a parameter of model {self.model.name!r}; "
                                   f"parameters are {', '.join(self.model.names)}")  # fmt: skip
 
+    def check_range(self, name: str, values, key: str) -> None:
+        from .._model.model import _inside, _range_text
 
-def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
-                         quiet: bool, chunk_size: int | None) -> SweepRun:  # fmt: skip
-    """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``."""
-    from .._output.maps import plot_map
-    from .model_sweep import MODEL_QUANTITIES, model_sweep
+        rng = self.model.ranges[name]
+        for v in values:
+            if not bool(_inside(float(v), rng)):
+                unit = self.model.units[name]
+                raise self.error(key, f"{float(v)!r} {unit} is outside the allowed range {_range_text(rng)} {unit}")
+
+
+def parse_model_sweep(path: Path, data: dict[str, Any], text: str = ""):
+    """Validate a model sweep file: ``(model, SweepSpec)``."""
+    from .file import SweepSpec
+    from .model_sweep import MODEL_QUANTITIES
 
     c = _Checker(path)
     c.keys(data, "", MODEL_TOP_KEYS)
@@ -89,10 +97,25 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
         quantities = tuple(c.string(q, f"quantities[{i}]", tuple(MODEL_QUANTITIES)) for i, q in enumerate(raw))
     computed = tuple(q for q in MODEL_QUANTITIES if quantities is None or q in quantities or q == "valid")
     plot = _parse_plot(c, data.get("plot"), tuple(axes), computed)
+    description = c.string(data.get("description", ""), "description")
+    spec = SweepSpec(name=name, path=Path(path), text=text, description=description, fixed=fixed,
+                     axes=axes, spacing=spacing, quantities=quantities, plot=plot)  # fmt: skip
+    return model, spec
+
+
+def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
+                         quiet: bool, chunk_size: int | None) -> SweepRun:  # fmt: skip
+    """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``."""
+    from .._output.maps import plot_map
+    from .model_sweep import model_sweep
+
+    model, spec = parse_model_sweep(path, data, text)
+    name, axes, fixed, spacing, quantities, plot = (
+        spec.name, spec.axes, spec.fixed, spec.spacing, spec.quantities, spec.plot)
     attrs = {"sweep_name": name, "sweep_file": str(path), "sweep_file_contents": text,
              "model_spec": data["model"]}  # fmt: skip
-    if data.get("description"):
-        attrs["description"] = c.string(data["description"], "description")
+    if spec.description:
+        attrs["description"] = spec.description
     start = time.perf_counter()
     try:
         ds = model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
