@@ -108,6 +108,26 @@ from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E40
 from ._sweep.store import StoreVerification as StoreVerification  # noqa: E402
 from ._sweep.store import verify_store as verify_store  # noqa: E402
 # --- end hardening ---
+# --- generic engine: any model f(t, x, p) (issue 17; _model/model.py ... models/) ---
+from ._boundary.model_search import BoundaryKind as BoundaryKind  # noqa: E402
+from ._boundary.model_search import ModelBoundary as ModelBoundary  # noqa: E402
+from ._boundary.model_search import ModelBoundaryCurve as ModelBoundaryCurve  # noqa: E402
+from ._equilibrium.newton import ModelEquilibrium as ModelEquilibrium  # noqa: E402
+from ._model.model import Model as Model  # noqa: E402
+from ._model.model import ModelParams as ModelParams  # noqa: E402
+
+
+def __getattr__(name: str):
+    # tetherjax.models (the shipped Model instances) is imported on first use, so
+    # that `import tetherjax` stays fast.
+    if name == "models":
+        import importlib
+
+        return importlib.import_module(".models", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# --- end generic engine ---
 
 try:
     __version__ = _metadata.version("tetherjax")
