@@ -292,6 +292,14 @@ class Model:
 
         return boundary_curve(self, p, x, y, x_values, **kw)
 
+    def criticality(self, p: ModelParams, name: str, lo: Any, hi: Any, **kw: Any):
+        """The Hopf point in ``name`` within [lo, hi] and its first Lyapunov coefficient,
+        frequency, transversality and predicted limit cycle; see
+        :func:`tetherjax._criticality.model.criticality`."""
+        from .._criticality.model import criticality
+
+        return criticality(self, p, name, lo, hi, **kw)
+
 
 def _state_only(result: Any) -> jax.Array:
     """The state of an equilibrium function's result, ``x_s`` or ``(x_s, valid)``."""
