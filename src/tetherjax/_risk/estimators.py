@@ -1,0 +1,375 @@
+"""Estimators of P(unstable): plain Monte Carlo with a Wilson score interval, and
+importance sampling shifted to the design point for tails down to 1e-6 and below.
+
+Both are one estimator: samples ε ~ N(s, I) in the independent-normal space of the
+inputs (see distributions.py), each weighted by the likelihood ratio
+
+    w(ε) = φ(ε)/φ(ε - s) = exp(-s·(ε - s) - |s|²/2),
+
+and P = E[w 1{unstable}].  Plain Monte Carlo is the shift s = 0 (w = 1 exactly, so the
+weighted sums are exact integer counts).  Importance sampling puts s at the design
+point u* -- the most probable unstable point, the point of the failure surface
+g(u) = ln(λ*/λ) = 0 nearest the origin -- found by the HL-RF iteration (Hasofer-Lind,
+Rackwitz-Fiessler) with the gradients of the closed-form λ* (``jax.grad``; implicit in
+Δ3 = 0).  About half the shifted samples are then unstable, so the relative error at
+P = 1e-6 is a few per cent with 1e5 samples instead of needing 1e9.
+
+Intervals (confidence 95 % by default):
+
+* Monte Carlo: the **Wilson score interval** of the binomial count (Wilson 1927); its
+  coverage is measured in the tests over repeated seeds;
+* importance sampling: the normal-approximation interval P ± z σ̂/√n from the
+  sample variance of w 1{unstable} (clipped at 0), with the effective sample size
+  (Σw)²/Σw² reported beside it.  It is valid only if the failure domain is found from
+  the design point: with several separate unstable regions, check against Monte Carlo.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtri
+
+from .distributions import RiskInputError
+from .problem import Problem, make_problem, verdict
+from .sampling import BLOCK, DEFAULT_CHUNK, accumulate, block_mask, block_normals, n_blocks
+
+HIST_LOG10_RANGE = (-3.0, 3.0)
+"""Range of log10(λ*/λ) covered by the margin histogram (under/overflow bins beside)."""
+HIST_BINS = 240
+METHODS = ("mc", "importance")
+MAX_SAMPLES = 10**12
+
+
+@dataclasses.dataclass(frozen=True)
+class Risk:
+    """P(unstable) and what it rests on.
+
+    Attributes:
+        probability: estimate of P(unstable) (samples without a steady state count as
+            unstable).
+        interval: (low, high), the ``confidence`` interval of P: Wilson score interval
+            for Monte Carlo, normal approximation for importance sampling.
+        interval_method: "wilson" or "normal".
+        confidence: e.g. 0.95.
+        samples: number of samples n.
+        unstable_samples: unstable samples drawn (under the shifted density for
+            importance sampling).
+        no_steady_state: fraction of samples (weighted) without a steady state.
+        std_error: standard error of ``probability``.
+        effective_samples: (Σw)²/Σw² (n for Monte Carlo).
+        margin: λ*/λ of the first ``keep`` plain Monte Carlo samples (NaN: no steady
+            state), numpy array.
+        histogram_edges: edges of the log10(λ*/λ) bins (HIST_BINS + 1).
+        histogram: weighted fraction of samples per bin, with an underflow bin first,
+            an overflow bin and a no-steady-state bin last (HIST_BINS + 3; sums to 1
+            for Monte Carlo, ≈ 1 for importance sampling).
+        method: "mc" or "importance".
+        shift: the importance-sampling shift in the normal space (zeros for MC).
+        design_point: the inputs at the shift (``{name: value}``), importance sampling.
+        beta: reliability index |u*| (importance sampling; P ≈ Φ(-β) for a flat
+            failure surface).
+        names: the uncertain inputs, in order.
+    """
+
+    probability: float
+    interval: tuple[float, float]
+    interval_method: str
+    confidence: float
+    samples: int
+    unstable_samples: int
+    no_steady_state: float
+    std_error: float
+    effective_samples: float
+    margin: np.ndarray
+    histogram_edges: np.ndarray
+    histogram: np.ndarray
+    method: str
+    shift: np.ndarray
+    design_point: dict[str, float]
+    beta: float
+    names: tuple[str, ...]
+
+    @property
+    def upper(self) -> float:
+        return self.interval[1]
+
+
+def wilson_interval(k: Any, n: Any, confidence: float = 0.95):
+    """Wilson score interval for a binomial proportion k/n (array-friendly, JAX)."""
+    z = float(ndtri(1.0 - (1.0 - confidence) / 2.0))
+    n = jnp.asarray(n, jnp.float64)
+    p = jnp.asarray(k, jnp.float64) / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2.0 * n)) / denom
+    half = z / denom * jnp.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n))
+    return jnp.maximum(centre - half, 0.0), jnp.minimum(centre + half, 1.0)
+
+
+def _hist_index(log_margin: jax.Array) -> jax.Array:
+    lo, hi = HIST_LOG10_RANGE
+    width = (hi - lo) / HIST_BINS
+    t = log_margin / math.log(10.0)
+    idx = jnp.floor((jnp.where(jnp.isfinite(t), t, 0.0) - lo) / width).astype(jnp.int32) + 1
+    idx = jnp.clip(idx, 0, HIST_BINS + 1)
+    return jnp.where(jnp.isnan(log_margin), HIST_BINS + 2, idx)
+
+
+def _weights(eps: jax.Array, shift: jax.Array, mask: jax.Array):
+    """Shifted samples and their likelihood ratios (exactly 1 for a zero shift)."""
+    e = eps + shift
+    log_w = -(eps @ shift) - 0.5 * jnp.dot(shift, shift)
+    return e, jnp.where(mask, jnp.exp(log_w), 0.0)
+
+
+def _stats_from_verdict(v, w, mask):
+    fail = v.unstable & mask
+    wf = jnp.where(fail, w, 0.0)
+    hist = jnp.zeros(HIST_BINS + 3, jnp.float64).at[_hist_index(v.log_margin)].add(w)
+    return {
+        "count": jnp.sum(fail, dtype=jnp.int64),
+        "sw": jnp.sum(wf), "sw2": jnp.sum(wf * wf),
+        "w": jnp.sum(w), "w2": jnp.sum(w * w),
+        "no_steady": jnp.sum(jnp.where(~v.steady & mask, w, 0.0)),
+        "hist": hist,
+    }
+
+
+def _block_stats(problem: Problem, key, shift, j, mask):
+    eps = block_normals(key, j, problem.inputs.dim)
+    e, w = _weights(eps, shift, mask)
+    v = verdict(problem.params(problem.inputs.transform(e)))
+    return _stats_from_verdict(v, w, mask)
+
+
+def _estimate_traced(problem, key, shift, n, chunk_size):
+    return accumulate(lambda j, m: _block_stats(problem, key, shift, j, m), n, chunk_size)
+
+
+_estimate_jit = jax.jit(_estimate_traced, static_argnames=("n", "chunk_size"))
+
+
+@jax.jit
+def _host_draw(problem, key, shift, js, n):
+    eps = jax.vmap(lambda j: block_normals(key, j, problem.inputs.dim))(js)
+    masks = jax.vmap(lambda j: block_mask(j, n))(js)
+    e, w = _weights(eps, shift, masks)
+    return problem.inputs.transform(e), w, masks
+
+
+@jax.jit
+def _host_stats(p, w, masks):
+    v = verdict(p)
+    return jax.vmap(_stats_from_verdict)(v, w, masks)
+
+
+def _estimate_host(problem, key, shift, n, chunk_size):
+    """Host atmospheres (NRLMSIS): the same blocks and per-block sums, the operating
+    point solved on the host for a chunk of blocks at a time, summed in block order."""
+    from .._physics.system import operating_point
+
+    nb = n_blocks(n)
+    k = max(1, min(chunk_size // BLOCK, nb))
+    total = None
+    for c in range(-(-nb // k)):
+        js = jnp.arange(c * k, c * k + k, dtype=jnp.int64)
+        x, w, masks = _host_draw(problem, key, shift, js, n)
+        system, atmosphere = problem.physical_inputs({a: np.asarray(b) for a, b in x.items()})
+        p = operating_point(system, atmosphere).params
+        stats = jax.device_get(_host_stats(p, w, masks))
+        for b in range(k):
+            one = {a: v[b] for a, v in stats.items()}
+            total = one if total is None else {a: total[a] + one[a] for a in total}
+    return total
+
+
+def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHUNK):
+    """The weighted sums of every block (see the module docstring), as numpy."""
+    shift = jnp.asarray(shift, jnp.float64)
+    if problem.traceable:
+        return jax.device_get(_estimate_jit(problem, key, shift, n=n, chunk_size=chunk_size))
+    return _estimate_host(problem, key, shift, n, chunk_size)
+
+
+def _margins_traced(problem, key, nb):
+    def one(j):
+        eps = block_normals(key, j, problem.inputs.dim)
+        return verdict(problem.params(problem.inputs.transform(eps))).log_margin
+
+    return jax.lax.map(one, jnp.arange(nb, dtype=jnp.int64)).reshape(-1)
+
+
+_margins_jit = jax.jit(_margins_traced, static_argnames=("nb",))
+
+
+def margin_samples(problem: Problem, key, keep: int) -> np.ndarray:
+    """λ*/λ of the first ``keep`` samples of the plain Monte Carlo stream."""
+    if keep <= 0:
+        return np.zeros(0)
+    nb = n_blocks(keep)
+    if problem.traceable:
+        log_m = np.asarray(_margins_jit(problem, key, nb=nb))
+    else:
+        from .._physics.system import operating_point
+
+        x, _, _ = _host_draw(problem, key, jnp.zeros(problem.inputs.dim),
+                             jnp.arange(nb, dtype=jnp.int64), nb * BLOCK)
+        system, atmosphere = problem.physical_inputs(
+            {a: np.asarray(b).reshape(-1) for a, b in x.items()})
+        log_m = np.asarray(verdict(operating_point(system, atmosphere).params).log_margin)
+    return np.exp(log_m[:keep])
+
+
+def design_point(problem: Problem, iterations: int = 60, tol: float = 1e-10):
+    """HL-RF search for the point u* of g(u) = ln(λ*/λ) = 0 nearest the origin of the
+    independent-normal space: u ← [(∇g·u - g)/|∇g|²] ∇g, ∇g by autodiff of the closed
+    form λ* (the implicit-function derivative of Δ3 = 0).  Returns (u*, converged)."""
+    if not problem.traceable:
+        raise RiskInputError("importance sampling needs a traceable (JAX) atmosphere; "
+                             "use method='mc' with NRLMSIS")
+    if not problem.inputs.continuous:
+        raise RiskInputError("importance sampling needs continuous distributions; "
+                             "user samples (Samples) have no design point")
+
+    def g(u):
+        p = problem.params(problem.inputs.transform(u[None, :]))
+        return verdict(p).log_margin[0]
+
+    step = jax.jit(jax.value_and_grad(g))
+    u = jnp.zeros(problem.inputs.dim)
+    converged = False
+    for _ in range(iterations):
+        value, grad = step(u)
+        gg = float(jnp.dot(grad, grad))
+        if not (math.isfinite(float(value)) and math.isfinite(gg)) or gg == 0.0:
+            break
+        new = (float(jnp.dot(grad, u)) - float(value)) / gg * grad
+        # Damped where a full step would leave the domain with a steady state.
+        for _ in range(30):
+            if math.isfinite(float(step(new)[0])):
+                break
+            new = 0.5 * (u + new)
+        moved = float(jnp.linalg.norm(new - u))
+        u = new
+        if moved <= tol * (1.0 + float(jnp.linalg.norm(u))):
+            converged = abs(float(step(u)[0])) < 1e-8
+            break
+    return np.asarray(u), converged
+
+
+def summarise(sums: Mapping[str, Any], n: int, confidence: float, method: str):
+    """P, interval, standard error and effective sample size from the weighted sums."""
+    sw, sw2 = float(sums["sw"]), float(sums["sw2"])
+    p = sw / n
+    var = max(sw2 / n - p * p, 0.0)
+    se = math.sqrt(var / n)
+    if method == "mc":
+        lo, hi = (float(v) for v in wilson_interval(int(sums["count"]), n, confidence))
+        interval_method = "wilson"
+    else:
+        z = float(ndtri(1.0 - (1.0 - confidence) / 2.0))
+        lo, hi = max(p - z * se, 0.0), min(p + z * se, 1.0)
+        interval_method = "normal"
+    w, w2 = float(sums["w"]), float(sums["w2"])
+    ess = w * w / w2 if w2 > 0 else 0.0
+    return p, (lo, hi), interval_method, se, ess
+
+
+def check_run_options(samples: Any, confidence: float, chunk_size: int, method: str) -> int:
+    if isinstance(samples, float) and samples.is_integer():
+        samples = int(samples)
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) \
+            or not 1 <= samples <= MAX_SAMPLES:
+        raise RiskInputError(f"samples = {samples!r} must be an integer in [1, {MAX_SAMPLES:g}]")
+    if not (isinstance(confidence, (int, float)) and 0.0 < confidence < 1.0):
+        raise RiskInputError(f"confidence = {confidence!r} must be in (0, 1)")
+    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= BLOCK
+            and chunk_size % BLOCK == 0):
+        raise RiskInputError(f"chunk_size = {chunk_size!r} must be a positive multiple "
+                             f"of {BLOCK}")
+    if method not in METHODS:
+        raise RiskInputError(f"method = {method!r} must be one of {', '.join(METHODS)}")
+    return int(samples)
+
+
+def run(problem: Problem, *, samples: int, key, method: str = "mc",
+        confidence: float = 0.95, chunk_size: int = DEFAULT_CHUNK, keep: int = 100_000,
+        shift: Any = None) -> Risk:
+    """:func:`risk` on an assembled :class:`Problem`."""
+    n = check_run_options(samples, confidence, chunk_size, method)
+    key = jax.random.key(0) if key is None else key
+    dim = problem.inputs.dim
+    beta, design = math.nan, {}
+    if method == "importance":
+        if shift is None:
+            shift, _ = design_point(problem)
+        shift = np.asarray(shift, dtype=np.float64).reshape(dim)
+        beta = float(np.linalg.norm(shift))
+        if problem.traceable:
+            x = problem.inputs.transform(jnp.asarray(shift)[None, :])
+            design = {k: float(v[0]) for k, v in x.items()}
+    else:
+        shift = np.zeros(dim)
+    sums = estimate(problem, key, shift, n, chunk_size)
+    p, interval, interval_method, se, ess = summarise(sums, n, confidence, method)
+    lo, hi = HIST_LOG10_RANGE
+    return Risk(
+        probability=p, interval=interval, interval_method=interval_method,
+        confidence=float(confidence), samples=n, unstable_samples=int(sums["count"]),
+        no_steady_state=float(sums["no_steady"]) / n, std_error=se,
+        effective_samples=ess, margin=margin_samples(problem, key, min(int(keep), n)),
+        histogram_edges=np.linspace(lo, hi, HIST_BINS + 1),
+        histogram=np.asarray(sums["hist"]) / n, method=method, shift=shift,
+        design_point=design, beta=beta, names=problem.inputs.names,
+    )
+
+
+def risk(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | None = None, *,
+         samples: int = 10**6, key: Any = None, method: str = "mc",
+         correlation: Any = None, confidence: float = 0.95,
+         chunk_size: int = DEFAULT_CHUNK, keep: int = 100_000, system: Any = None,
+         atmosphere: Any = None, shift: Any = None) -> Risk:
+    """Probability that the in-plane swinging is unstable when inputs are uncertain.
+
+    Every sample is classified by the exact Routh–Hurwitz test of the linearised
+    Eqs. (15)-(16) (:func:`~tetherjax.is_stable`), and its stability margin is
+    λ*/λ (:func:`~tetherjax.lambda_crit`, the exact critical gradient).  Samples
+    without a steady state (Eqs. (10)-(13)) count as unstable.
+
+    Args:
+        distributions: ``{name: distribution}``; a name is a Params field (lam, ea_m,
+            rho_cds_m, radius, omega, omega_earth, l0) or, with ``system``, a System
+            field (cd, mass, area, ea, l0, radius, ...), ``altitude`` (m) or an
+            atmosphere field (f107, f107a, ap; rho0, scale_height, h0); a value is a
+            :class:`~tetherjax.Uniform`, :class:`~tetherjax.Normal`,
+            :class:`~tetherjax.LogNormal`, :class:`~tetherjax.TruncatedNormal` or an
+            array of samples (resampled).
+        fixed: ``{name: value}`` held fixed (Params path: the rest take the Note's
+            values).
+        samples: number of samples (any size: evaluated in chunks of ``chunk_size``,
+            memory does not grow with it).
+        key: ``jax.random.key``; default ``jax.random.key(0)``.  Results are
+            bit-identical across chunk sizes for one key.
+        method: "mc" (plain Monte Carlo, Wilson interval) or "importance" (shifted to
+            the design point found by HL-RF; normal interval).
+        correlation: correlation matrix of the inputs' normal variates (Gaussian
+            copula), in the order of ``distributions``; default independent.
+        confidence: of the interval (default 0.95).
+        keep: how many plain-MC margin samples to return in ``Risk.margin``.
+        system, atmosphere: a scalar :class:`~tetherjax.System` and atmosphere model
+            for physical inputs (the subsatellite's operating point is solved per
+            sample by :func:`~tetherjax.operating_point`).
+        shift: importance-sampling shift in the normal space (default: the design point).
+
+    Returns:
+        :class:`Risk`.  Bad input raises :class:`RiskInputError` (a ValueError) naming
+        it.
+    """
+    problem = make_problem(distributions, fixed, correlation, system, atmosphere)
+    return run(problem, samples=samples, key=key, method=method, confidence=confidence,
+               chunk_size=chunk_size, keep=keep, shift=shift)

@@ -1,0 +1,75 @@
+"""Reproducible, chunked sampling: the random stream is cut into fixed blocks of
+:data:`BLOCK` samples, block j drawn from ``jax.random.fold_in(key, j)``.
+
+The block, not the chunk, is the unit of randomness and of summation: a chunk is a
+whole number of blocks evaluated together (``vmap``), and the per-block sums are added
+into the running totals one block at a time, in block order (``lax.scan``).  The
+samples, their order and every floating-point addition are therefore the same whatever
+the chunk size, so the results are bit-identical across chunk sizes for one key (the
+tests check this); the chunk size only sets the working memory, which does not grow
+with the number of samples (a ``fori_loop`` over chunks).  Samples past the requested
+count, in the last block, are masked out of every sum.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+
+BLOCK = 4096
+"""Samples per random block (the unit of the random stream and of summation)."""
+
+DEFAULT_CHUNK = 2**19
+"""Samples evaluated together (a multiple of :data:`BLOCK`): about 100 MiB of working
+memory for a few uncertain inputs."""
+
+
+def block_normals(key: jax.Array, j: jax.Array, dim: int) -> jax.Array:
+    """Standard normal variates (BLOCK, dim) of block ``j`` of the stream of ``key``."""
+    return jax.random.normal(jax.random.fold_in(key, j), (BLOCK, dim), dtype=jnp.float64)
+
+
+def block_mask(j: jax.Array, n: int) -> jax.Array:
+    """True for the samples of block ``j`` whose global index is below ``n``."""
+    index = jnp.asarray(j, jnp.int64) * BLOCK + jnp.arange(BLOCK, dtype=jnp.int64)
+    return index < n
+
+
+def n_blocks(n: int) -> int:
+    return -(-int(n) // BLOCK)
+
+
+def blocks_per_chunk(chunk_size: int, n: int) -> int:
+    return max(1, min(int(chunk_size) // BLOCK, n_blocks(n)))
+
+
+def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: int,
+               chunk_size: int = DEFAULT_CHUNK) -> Any:
+    """Sum of ``stats(j, mask)`` over the blocks j of a stream of ``n`` samples.
+
+    ``stats`` gets the block index and its sample mask (it draws the block's normals
+    itself, with :func:`block_normals`) and must return a pytree of per-block sums that are zero
+    where ``mask`` is all False.  Traceable (call it inside ``jit``); ``jax.jvp``
+    goes through it in bounded memory (reverse mode would store every chunk)."""
+    nb = n_blocks(n)
+    k = blocks_per_chunk(chunk_size, n)
+    n_chunks = -(-nb // k)
+
+    def one(j):
+        return stats(j, block_mask(j, n))
+
+    zero = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype),
+                        jax.eval_shape(one, jnp.int64(0)))
+
+    def chunk(c, total):
+        js = c * k + jnp.arange(k, dtype=jnp.int64)
+        per_block = jax.vmap(one)(js)
+
+        def add(acc, s):
+            return jax.tree.map(jnp.add, acc, s), None
+
+        return jax.lax.scan(add, total, per_block)[0]
+
+    return jax.lax.fori_loop(0, n_chunks, chunk, zero)
