@@ -88,6 +88,22 @@ from ._physics.system import critical_input as critical_input  # noqa: E402
 from ._physics.system import operating_point as operating_point  # noqa: E402
 from ._physics.system import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
+# --- risk under uncertainty (issue 14; _risk/) ---
+from ._risk.design import Design as Design  # noqa: E402
+from ._risk.design import risk_design as risk_design  # noqa: E402
+from ._risk.distributions import LogNormal as LogNormal  # noqa: E402
+from ._risk.distributions import Normal as Normal  # noqa: E402
+from ._risk.distributions import RiskInputError as RiskInputError  # noqa: E402
+from ._risk.distributions import Samples as Samples  # noqa: E402
+from ._risk.distributions import TruncatedNormal as TruncatedNormal  # noqa: E402
+from ._risk.distributions import Uniform as Uniform  # noqa: E402
+from ._risk.estimators import Risk as Risk  # noqa: E402
+from ._risk.estimators import risk as risk  # noqa: E402
+from ._risk.file import RiskFileError as RiskFileError  # noqa: E402
+from ._risk.file import run_risk_file as run_risk_file  # noqa: E402
+from ._risk.sensitivity import Sensitivity as Sensitivity  # noqa: E402
+from ._risk.sensitivity import risk_sensitivity as risk_sensitivity  # noqa: E402
+# --- end risk ---
 
 try:
     __version__ = _metadata.version("tetherjax")

@@ -11,7 +11,8 @@ the normal interval), and a bracket [a, b] with U(a) > target ≥ U(b) is kept, 
 bisection (in ln θ) wherever a Newton step would leave it.  Near the answer the
 estimated U is a staircase (one step per sample crossing the boundary), so the
 iteration stops once the bracket is narrower than ``rtol``; the answer is its upper
-end b, where U ≤ target was verified with the exact indicator.
+end b, where U ≤ target was verified with the exact indicator.  With a host atmosphere
+(NRLMSIS, not traceable) there is no gradient and the search bisects in ln θ.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import jax
 import numpy as np
 
 from .distributions import RiskInputError
-from .estimators import check_run_options, wilson_interval
+from .estimators import check_run_options, run, wilson_interval
 from .problem import Problem, check_design_name, make_problem
 from .sensitivity import DEFAULT_BANDWIDTH, evaluate
 
@@ -76,6 +77,11 @@ def search(problem: Problem, name: str, target: float, lo: float, hi: float, *,
     history: list[tuple[float, float, float, float]] = []
 
     def at(theta: float):
+        if not problem.traceable:  # host atmosphere: no gradient, the search bisects
+            r = run(problem.with_values({name: theta}), samples=n, key=key, method=method,
+                    confidence=confidence, keep=0, shift=shift)
+            history.append((theta, r.probability, r.upper, math.nan))
+            return r, r.upper, math.nan
         s = evaluate(problem, (name,), {name: theta}, samples=n, key=key,
                      bandwidth=bandwidth, confidence=confidence, shift=shift, method=method)
         upper = s.interval[1]

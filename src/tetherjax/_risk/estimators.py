@@ -164,7 +164,7 @@ def _host_draw(problem, key, shift, js, n):
 
 @jax.jit
 def _host_stats(p, w, masks):
-    v = verdict(p)
+    v = jax.tree.map(lambda a: a.reshape(masks.shape), verdict(p))
     return jax.vmap(_stats_from_verdict)(v, w, masks)
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -114,12 +114,13 @@ def atmosphere_fields(atmosphere) -> tuple[str, ...]:
     return names[: len(atmosphere.tree_flatten()[0])]
 
 
-class Verdict:
+class Verdict(NamedTuple):
     """Per-sample stability: ``unstable`` (bool), ``log_margin`` = ln(λ*/λ) (NaN
     without a steady state) and ``steady`` (a steady state exists)."""
 
-    def __init__(self, unstable, log_margin, steady):
-        self.unstable, self.log_margin, self.steady = unstable, log_margin, steady
+    unstable: jax.Array
+    log_margin: jax.Array
+    steady: jax.Array
 
 
 def verdict(p: Params) -> Verdict:

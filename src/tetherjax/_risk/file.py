@@ -1,0 +1,401 @@
+"""Risk files: an uncertainty analysis described in TOML (see risks/README.md).
+
+    name = "paper-lambda-lognormal"
+    samples = 1000000
+    seed = 0
+    method = "mc"                       # or "importance"
+    [fixed]                             # Params fields (or System inputs, with [system])
+    rho_cds_m = 2e-9
+    [inputs.lam]                        # one table per uncertain input, in order
+    distribution = "lognormal"          # uniform | normal | lognormal | truncated_normal | samples
+    median = 2e-5                       # lognormal: mu, sigma  or  median, gsd
+    gsd = 1.2
+    [design]                            # optional: smallest value with upper bound <= target
+    name = "ea_m"
+    target = 1e-3
+    lo = 5.0
+    hi = 500.0
+
+Physical inputs: a ``[system]`` table (keyword arguments of ``System.note``, e.g.
+``altitude``) and an ``[atmosphere]`` table (``model = "msis"`` with ``preset`` or f107,
+f107a, ap, ...; or ``model = "exponential"`` with rho0, scale_height, h0, or
+``note = true``).  Every mistake raises :class:`RiskFileError` naming the file and key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .distributions import DISTRIBUTIONS, LogNormal, RiskInputError
+
+TOP_KEYS = ("name", "description", "samples", "seed", "method", "confidence",
+            "chunk_size", "keep", "correlation", "fixed", "inputs", "system",
+            "atmosphere", "design", "curve")
+DESIGN_KEYS = ("name", "target", "lo", "hi", "rtol", "bandwidth")
+CURVE_KEYS = ("values", "start", "stop", "num")
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+DIST_KEYS = {
+    "uniform": ("low", "high"),
+    "normal": ("mean", "std"),
+    "lognormal": ("mu", "sigma", "median", "gsd"),
+    "truncated_normal": ("mean", "std", "low", "high"),
+    "samples": ("values",),
+}
+
+
+class RiskFileError(ValueError):
+    """A risk file that cannot be run; the message names the file and the key."""
+
+
+@dataclasses.dataclass
+class RiskSpec:
+    name: str
+    description: str
+    samples: int
+    seed: int
+    method: str
+    confidence: float
+    chunk_size: int | None
+    keep: int
+    distributions: dict[str, Any]
+    correlation: Any
+    fixed: dict[str, float]
+    system: Any
+    atmosphere: Any
+    design: dict[str, Any] | None
+    curve: np.ndarray | None
+    text: str
+
+
+def _err(path: Path, key: str, message: str) -> RiskFileError:
+    return RiskFileError(f"{path}: {key}: {message}")
+
+
+def _number(path, value, key) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _err(path, key, f"{value!r} is not a finite number")
+    return float(value)
+
+
+def _table(path, value, key) -> dict:
+    if not isinstance(value, Mapping):
+        raise _err(path, key, f"must be a table, got {type(value).__name__}")
+    return dict(value)
+
+
+def _keys(path, table, key, allowed) -> None:
+    for k in table:
+        if k not in allowed:
+            raise _err(path, f"{key}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
+
+
+def _distribution(path: Path, name: str, table: Any):
+    key = f"inputs.{name}"
+    t = _table(path, table, key)
+    kind = t.pop("distribution", None)
+    if kind not in DISTRIBUTIONS:
+        raise _err(path, f"{key}.distribution", f"{kind!r} is not one of "
+                   f"{', '.join(DISTRIBUTIONS)}")
+    _keys(path, t, key, DIST_KEYS[kind])
+    try:
+        if kind == "samples":
+            values = t.get("values")
+            if not isinstance(values, list):
+                raise _err(path, f"{key}.values", "must be an array of numbers")
+            return DISTRIBUTIONS[kind]([_number(path, v, f"{key}.values") for v in values])
+        args = {k: _number(path, v, f"{key}.{k}") for k, v in t.items()}
+        if kind == "lognormal" and ("median" in args or "gsd" in args):
+            if set(args) != {"median", "gsd"}:
+                raise _err(path, key, "give mu and sigma, or median and gsd")
+            return LogNormal.from_median(args["median"], args["gsd"])
+        need = [k for k in DIST_KEYS[kind] if k not in args
+                and not (kind == "truncated_normal" and k in ("low", "high"))
+                and not (kind == "lognormal" and k in ("median", "gsd"))]
+        if need:
+            raise _err(path, key, f"missing {', '.join(need)}")
+        return DISTRIBUTIONS[kind](**args)
+    except RiskInputError as exc:
+        raise _err(path, key, str(exc)) from None
+
+
+def _atmosphere(path: Path, table: Any):
+    from .._physics.atmosphere import ExponentialAtmosphere, MSISAtmosphere
+
+    t = _table(path, table, "atmosphere")
+    model = t.pop("model", "msis")
+    try:
+        if model == "msis":
+            preset = t.pop("preset", None)
+            kw = {k: (_number(path, v, f"atmosphere.{k}") if k not in ("date", "orbit_average")
+                      else v) for k, v in t.items()}
+            if preset is not None:
+                return MSISAtmosphere.from_preset(preset, **kw)
+            return MSISAtmosphere(**kw)
+        if model == "exponential":
+            if t.pop("note", False):
+                if t:
+                    raise _err(path, "atmosphere", "note = true takes no other keys")
+                return ExponentialAtmosphere.note()
+            return ExponentialAtmosphere(**{k: _number(path, v, f"atmosphere.{k}")
+                                            for k, v in t.items()})
+    except TypeError as exc:
+        raise _err(path, "atmosphere", str(exc)) from None
+    raise _err(path, "atmosphere.model", f"{model!r} is not 'msis' or 'exponential'")
+
+
+def _system(path: Path, table: Any):
+    from .._physics.system import System
+
+    t = _table(path, table, "system")
+    try:
+        return System.note(**{k: _number(path, v, f"system.{k}") for k, v in t.items()})
+    except TypeError as exc:
+        raise _err(path, "system", str(exc)) from None
+
+
+def _curve(path: Path, table: Any) -> np.ndarray:
+    t = _table(path, table, "curve")
+    _keys(path, t, "curve", CURVE_KEYS)
+    if "values" in t:
+        vals = np.asarray([_number(path, v, "curve.values") for v in t["values"]])
+    else:
+        try:
+            start, stop = _number(path, t["start"], "curve.start"), _number(path, t["stop"], "curve.stop")
+            num = int(t.get("num", 9))
+        except KeyError as exc:
+            raise _err(path, "curve", f"missing {exc.args[0]} (give values, or start, stop, num)") from None
+        if not (0 < start < stop) or not 2 <= num <= 200:
+            raise _err(path, "curve", "need 0 < start < stop and 2 <= num <= 200")
+        vals = np.geomspace(start, stop, num)
+    if vals.size < 2 or np.any(vals <= 0):
+        raise _err(path, "curve.values", "need at least two positive values")
+    return np.sort(vals)
+
+
+def load_risk_file(path: str | Path) -> RiskSpec:
+    """Parse and check a risk file (without running it)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise RiskFileError(f"{path}: no such file") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RiskFileError(f"{path}: not valid TOML: {exc}") from None
+    _keys(path, data, "(top level)", TOP_KEYS)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise _err(path, "name", f"{name!r} must be letters, digits, '.', '_' or '-'")
+    samples = data.get("samples", 10**6)
+    if isinstance(samples, float) and samples.is_integer():
+        samples = int(samples)
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise _err(path, "samples", f"{samples!r} must be a positive integer")
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise _err(path, "seed", f"{seed!r} must be a non-negative integer")
+    method = data.get("method", "mc")
+    if method not in ("mc", "importance"):
+        raise _err(path, "method", f"{method!r} is not 'mc' or 'importance'")
+    confidence = _number(path, data.get("confidence", 0.95), "confidence")
+    if not 0 < confidence < 1:
+        raise _err(path, "confidence", f"{confidence!r} must be in (0, 1)")
+    inputs = _table(path, data.get("inputs", {}), "inputs")
+    if not inputs:
+        raise _err(path, "inputs", "give at least one uncertain input ([inputs.NAME] table)")
+    dists = {k: _distribution(path, k, v) for k, v in inputs.items()}
+    fixed = {k: _number(path, v, f"fixed.{k}")
+             for k, v in _table(path, data.get("fixed", {}), "fixed").items()}
+    has_sys, has_atm = "system" in data, "atmosphere" in data
+    if has_sys != has_atm:
+        raise _err(path, "system" if has_atm else "atmosphere",
+                   "physical inputs need both a [system] and an [atmosphere] table")
+    system = _system(path, data["system"]) if has_sys else None
+    atmosphere = _atmosphere(path, data["atmosphere"]) if has_atm else None
+    design = None
+    if "design" in data:
+        design = _table(path, data["design"], "design")
+        _keys(path, design, "design", DESIGN_KEYS)
+        for k in ("name", "target", "lo", "hi"):
+            if k not in design:
+                raise _err(path, f"design.{k}", "missing")
+        if not isinstance(design["name"], str):
+            raise _err(path, "design.name", "must be a string")
+        for k in ("target", "lo", "hi", "rtol", "bandwidth"):
+            if k in design:
+                design[k] = _number(path, design[k], f"design.{k}")
+    curve = _curve(path, data["curve"]) if "curve" in data else None
+    chunk = data.get("chunk_size")
+    keep = data.get("keep", 100_000)
+    if not isinstance(keep, int) or keep < 0:
+        raise _err(path, "keep", f"{keep!r} must be a non-negative integer")
+    corr = data.get("correlation")
+    return RiskSpec(name=name, description=str(data.get("description", "")),
+                    samples=samples, seed=seed, method=method, confidence=confidence,
+                    chunk_size=chunk, keep=keep, distributions=dists, correlation=corr,
+                    fixed=fixed, system=system, atmosphere=atmosphere, design=design,
+                    curve=curve, text=text)
+
+
+@dataclasses.dataclass
+class RiskRun:
+    spec: RiskSpec
+    risk: Any
+    design: Any
+    curve: dict[str, np.ndarray] | None
+    dataset: Any
+    paths: list[Path]
+
+
+def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
+                  samples: int | None = None, plots: bool = True) -> RiskRun:
+    """Run a risk file: P(unstable) with its interval and margin histogram, the
+    design search and the P-against-design-input curve where asked; writes
+    ``OUT/NAME.nc`` and PNGs ``OUT/NAME-margin.png`` (and ``OUT/NAME-design.png``)."""
+    import jax
+
+    from .design import search
+    from .estimators import design_point, run
+    from .problem import make_problem
+    from .sampling import DEFAULT_CHUNK
+
+    spec = load_risk_file(path)
+    path = Path(path)
+    n = int(samples or spec.samples)
+    key = jax.random.key(spec.seed)
+    try:
+        problem = make_problem(spec.distributions, spec.fixed, spec.correlation,
+                               spec.system, spec.atmosphere)
+        chunk = int(spec.chunk_size or DEFAULT_CHUNK)
+        shift = None
+        if spec.method == "importance":
+            shift, _ = design_point(problem)
+        r = run(problem, samples=n, key=key, method=spec.method,
+                confidence=spec.confidence, chunk_size=chunk, keep=spec.keep, shift=shift)
+        design = None
+        curve = None
+        curve_values = spec.curve
+        if spec.design is not None:
+            d = spec.design
+            design = search(problem, d["name"], d["target"], d["lo"], d["hi"], samples=n,
+                            key=key, confidence=spec.confidence,
+                            rtol=d.get("rtol", 1e-3), method=spec.method, shift=shift,
+                            **({"bandwidth": d["bandwidth"]} if "bandwidth" in d else {}))
+            if curve_values is None:  # around the answer, inside the bracket
+                curve_values = np.geomspace(max(d["lo"], design.value / 2.0),
+                                            min(d["hi"], design.value * 2.0), 11)
+        if curve_values is not None:
+            cname = spec.design["name"] if spec.design else None
+            if cname is None:
+                raise RiskFileError(f"{path}: curve: needs a [design] table naming the input")
+            rows = [run(problem.with_values({cname: float(v)}), samples=n, key=key,
+                        method=spec.method, confidence=spec.confidence, chunk_size=chunk,
+                        keep=0, shift=shift) for v in curve_values]
+            curve = {"values": np.asarray(curve_values),
+                     "probability": np.array([x.probability for x in rows]),
+                     "low": np.array([x.interval[0] for x in rows]),
+                     "high": np.array([x.interval[1] for x in rows])}
+    except RiskInputError as exc:
+        raise RiskFileError(f"{path}: {exc}") from None
+    ds = to_dataset(spec, r, design, curve)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [write_netcdf(ds, out / f"{spec.name}.nc")]
+    if plots:
+        from .plots import plot_design_curve, plot_margin
+
+        paths.append(out / f"{spec.name}-margin.png")
+        plot_margin(r, path=paths[-1], title=spec.name)
+        if curve is not None:
+            paths.append(out / f"{spec.name}-design.png")
+            plot_design_curve(curve, design, spec.design, path=paths[-1], title=spec.name,
+                              confidence=spec.confidence, samples=n)
+    return RiskRun(spec, r, design, curve, ds, paths)
+
+
+def to_dataset(spec: RiskSpec, r, design, curve):
+    """The run as an :class:`xarray.Dataset` (margin samples, histogram, curve)."""
+    import xarray as xr
+
+    from .. import __version__
+
+    edges = r.histogram_edges
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    data = {
+        "margin": (("sample",), r.margin, {"long_name": "stability margin λ*/λ",
+                                           "units": "1"}),
+        "histogram": (("log10_margin",), r.histogram[1:-2],
+                      {"long_name": "fraction of samples per bin of log10(λ*/λ)"}),
+    }
+    coords = {"log10_margin": ("log10_margin", centres), "sample": np.arange(r.margin.size)}
+    if curve is not None:
+        coords["design_value"] = ("design_value", curve["values"])
+        for k, lname in (("probability", "P(unstable)"), ("low", "interval low"),
+                         ("high", "interval high")):
+            data[f"curve_{k}"] = (("design_value",), curve[k], {"long_name": lname})
+    attrs = {
+        "name": spec.name, "description": spec.description,
+        "probability": r.probability, "interval_low": r.interval[0],
+        "interval_high": r.interval[1], "interval_method": r.interval_method,
+        "confidence": r.confidence, "samples": r.samples, "method": r.method,
+        "no_steady_state": r.no_steady_state,
+        "histogram_underflow": float(r.histogram[0]),
+        "histogram_overflow": float(r.histogram[-2]),
+        "histogram_no_steady_state": float(r.histogram[-1]),
+        "inputs": ", ".join(f"{k} ~ {v.describe()}" for k, v in spec.distributions.items()),
+        "tetherjax_version": __version__, "risk_file": spec.text,
+    }
+    if r.method == "importance":
+        attrs["beta"] = r.beta
+    if design is not None:
+        attrs.update(design_name=design.name, design_value=design.value,
+                     design_target=design.target, design_probability=design.probability,
+                     design_interval_high=design.interval[1])
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def write_netcdf(ds, path: Path) -> Path:
+    from .._sweep.file import write_netcdf as write
+
+    return write(ds, path)
+
+
+def summary(run: RiskRun) -> str:
+    """The answer in a few lines."""
+    r = run.risk
+    lo, hi = r.interval
+    what = "Wilson" if r.interval_method == "wilson" else "normal-approximation"
+    lines = [
+        f"{run.spec.name}: {r.samples:,} samples ({'Monte Carlo' if r.method == 'mc' else 'importance sampling'}), "
+        f"inputs {', '.join(r.names)}",
+        f"  P(unstable) = {r.probability:.4g}   {r.confidence:.0%} {what} interval "
+        f"[{lo:.3g}, {hi:.3g}]",
+    ]
+    if r.no_steady_state > 0:
+        lines.append(f"  of which no steady state: {r.no_steady_state:.3g}")
+    m = r.margin[np.isfinite(r.margin)]
+    if m.size:
+        q = np.quantile(m, [0.05, 0.5, 0.95])
+        lines.append(f"  margin λ*/λ: median {q[1]:.4g}, 5-95 % [{q[0]:.4g}, {q[2]:.4g}] "
+                     f"(first {r.margin.size:,} samples)")
+    if r.method == "importance":
+        lines.append(f"  design point: {', '.join(f'{k} = {v:.6g}' for k, v in r.design_point.items())}"
+                     f" (β = {r.beta:.3f})")
+    d = run.design
+    if d is not None:
+        lines.append(
+            f"  design: smallest {d.name} with the {d.confidence:.0%} upper bound of "
+            f"P(unstable) <= {d.target:g}: {d.name} = {d.value:.6g}  "
+            f"(P = {d.probability:.3g}, upper {d.interval[1]:.3g}; {d.iterations} steps after "
+            f"the bracket)")
+    lines.append("  wrote " + ", ".join(str(p) for p in run.paths))
+    return "\n".join(lines)
