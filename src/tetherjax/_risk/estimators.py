@@ -37,7 +37,8 @@ from jax.scipy.special import ndtri
 
 from .distributions import RiskInputError
 from .problem import Problem, make_problem, verdict
-from .sampling import BLOCK, DEFAULT_CHUNK, accumulate, block_mask, block_normals, n_blocks
+from .sampling import (BLOCK, DEFAULT_CHUNK, accumulate, block_mask, block_normals,
+                       blocks_per_chunk, n_blocks)
 
 HIST_LOG10_RANGE = (-3.0, 3.0)
 """Range of log10(λ*/λ) covered by the margin histogram (under/overflow bins beside)."""
@@ -122,7 +123,7 @@ def _hist_index(log_margin: jax.Array) -> jax.Array:
 
 def _weights(eps: jax.Array, shift: jax.Array, mask: jax.Array):
     """Shifted samples and their likelihood ratios (exactly 1 for a zero shift)."""
-    e = eps + shift
+    e = eps + shift.reshape((1,) * (eps.ndim - 1) + shift.shape)
     log_w = -(eps @ shift) - 0.5 * jnp.dot(shift, shift)
     return e, jnp.where(mask, jnp.exp(log_w), 0.0)
 
@@ -147,11 +148,11 @@ def _block_stats(problem: Problem, key, shift, j, mask):
     return _stats_from_verdict(v, w, mask)
 
 
-def _estimate_traced(problem, key, shift, n, chunk_size):
-    return accumulate(lambda j, m: _block_stats(problem, key, shift, j, m), n, chunk_size)
+def _estimate_traced(problem, key, shift, n, k):
+    return accumulate(lambda j, m: _block_stats(problem, key, shift, j, m), n, k)
 
 
-_estimate_jit = jax.jit(_estimate_traced, static_argnames=("n", "chunk_size"))
+_estimate_jit = jax.jit(_estimate_traced, static_argnames=("k",))
 
 
 @jax.jit
@@ -192,7 +193,8 @@ def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHU
     """The weighted sums of every block (see the module docstring), as numpy."""
     shift = jnp.asarray(shift, jnp.float64)
     if problem.traceable:
-        return jax.device_get(_estimate_jit(problem, key, shift, n=n, chunk_size=chunk_size))
+        k = blocks_per_chunk(chunk_size, n)
+        return jax.device_get(_estimate_jit(problem, key, shift, jnp.int64(n), k=k))
     return _estimate_host(problem, key, shift, n, chunk_size)
 
 

@@ -45,17 +45,19 @@ def blocks_per_chunk(chunk_size: int, n: int) -> int:
     return max(1, min(int(chunk_size) // BLOCK, n_blocks(n)))
 
 
-def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: int,
-               chunk_size: int = DEFAULT_CHUNK) -> Any:
-    """Sum of ``stats(j, mask)`` over the blocks j of a stream of ``n`` samples.
+def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: Any, k: int) -> Any:
+    """Sum of ``stats(j, mask)`` over the blocks j of a stream of ``n`` samples,
+    ``k`` blocks per chunk (static; see :func:`blocks_per_chunk`).
 
     ``stats`` gets the block index and its sample mask (it draws the block's normals
-    itself, with :func:`block_normals`) and must return a pytree of per-block sums that are zero
-    where ``mask`` is all False.  Traceable (call it inside ``jit``); ``jax.jvp``
-    goes through it in bounded memory (reverse mode would store every chunk)."""
-    nb = n_blocks(n)
-    k = blocks_per_chunk(chunk_size, n)
-    n_chunks = -(-nb // k)
+    itself, with :func:`block_normals`) and must return a pytree of per-block sums that
+    are zero where ``mask`` is all False.  Traceable (call it inside ``jit``; ``n`` may
+    be traced, so one compilation serves every sample count with the same ``k``);
+    ``jax.jvp`` goes through it in bounded memory (reverse mode would store every
+    chunk)."""
+    n = jnp.asarray(n, jnp.int64)
+    nb = (n + BLOCK - 1) // BLOCK
+    n_chunks = (nb + k - 1) // k
 
     def one(j):
         return stats(j, block_mask(j, n))
@@ -72,4 +74,4 @@ def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: int,
 
         return jax.lax.scan(add, total, per_block)[0]
 
-    return jax.lax.fori_loop(0, n_chunks, chunk, zero)
+    return jax.lax.fori_loop(jnp.int64(0), n_chunks, chunk, zero)

@@ -36,7 +36,7 @@ from jax.scipy.special import ndtr
 from .distributions import RiskInputError
 from .estimators import _weights, check_run_options, summarise
 from .problem import Problem, check_design_name, make_problem, nominal_fixed_value, verdict
-from .sampling import DEFAULT_CHUNK, accumulate, block_normals
+from .sampling import DEFAULT_CHUNK, accumulate, block_normals, blocks_per_chunk
 
 DEFAULT_BANDWIDTH = 0.02
 
@@ -98,18 +98,19 @@ def _block(problem: Problem, theta: dict, key, shift, h, j, mask):
     return out
 
 
-def _traced(problem, theta, key, shift, h, n, chunk_size):
-    return accumulate(lambda j, m: _block(problem, theta, key, shift, h, j, m), n, chunk_size)
+def _traced(problem, theta, key, shift, h, n, k):
+    return accumulate(lambda j, m: _block(problem, theta, key, shift, h, j, m), n, k)
 
 
-_traced_jit = jax.jit(_traced, static_argnames=("n", "chunk_size"))
+_traced_jit = jax.jit(_traced, static_argnames=("k",))
 
 
 def sensitivity_sums(problem: Problem, theta: Mapping[str, float], key, shift, h: float,
                      n: int, chunk_size: int = DEFAULT_CHUNK):
     theta = {k: jnp.float64(v) for k, v in theta.items()}
     return jax.device_get(_traced_jit(problem, theta, key, jnp.asarray(shift, jnp.float64),
-                                      jnp.float64(h), n=n, chunk_size=chunk_size))
+                                      jnp.float64(h), jnp.int64(n),
+                                      k=blocks_per_chunk(chunk_size, n)))
 
 
 def evaluate(problem: Problem, names: Sequence[str], values: Mapping[str, float] | None,

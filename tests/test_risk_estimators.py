@@ -1,0 +1,208 @@
+"""P(unstable): closed forms, 1-D quadrature, Monte Carlo against importance sampling,
+interval coverage over seeds, bit-identity across chunk sizes, bad input."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+import tetherjax as tj
+from tetherjax._risk.estimators import wilson_interval
+from tetherjax._risk.problem import make_problem
+from tetherjax._risk.estimators import estimate
+from tetherjax._risk.sampling import BLOCK
+
+RNG = np.random.default_rng(14)
+
+
+def lam_star(**fields):
+    return float(tj.lambda_crit(tj.Params.paper(**fields)))
+
+
+def test_uniform_lambda_closed_form_random_points():
+    # λ ~ U[a, b], every other field fixed: P = (b - λ*)/(b - a), at random points.
+    n = 2**16
+    for _ in range(5):
+        ea = float(np.exp(RNG.uniform(np.log(2.0), np.log(200.0))))
+        rho = float(np.exp(RNG.uniform(np.log(1e-10), np.log(4e-9))))
+        ls = lam_star(ea_m=ea, rho_cds_m=rho)
+        a, b = ls * RNG.uniform(0.2, 0.95), ls * RNG.uniform(1.05, 3.0)
+        exact = (b - ls) / (b - a)
+        r = tj.risk({"lam": tj.Uniform(a, b)}, fixed={"ea_m": ea, "rho_cds_m": rho},
+                    samples=n, key=jax.random.key(1), keep=1000)
+        sd = np.sqrt(exact * (1 - exact) / n)
+        assert abs(r.probability - exact) < 4.5 * sd
+        assert r.interval_method == "wilson" and r.no_steady_state == 0.0
+        # The kept margins are λ*/λ of the samples: between λ*/b and λ*/a.
+        assert np.all((r.margin > ls / b * (1 - 1e-12)) & (r.margin < ls / a * (1 + 1e-12)))
+        assert r.histogram.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def _quadrature(mu_lam, s_lam, mu_ea, s_ea, rho, nodes=120):
+    """P = ∫ f_EA(e) [1 - F_λ(λ*(e))] de by Gauss-Hermite over ln EA/m (λ, EA/m
+    independent lognormals): the integrand is smooth, unlike the indicator."""
+    x, w = np.polynomial.hermite_e.hermegauss(nodes)
+    ea = np.exp(mu_ea + s_ea * x)
+    ls = np.asarray(tj.lambda_crit(tj.Params.paper(ea_m=jnp.asarray(ea), rho_cds_m=rho)))
+    tail = stats.norm.sf((np.log(ls) - mu_lam) / s_lam)
+    return float(np.sum(w * tail) / np.sqrt(2 * np.pi))
+
+
+@pytest.fixture(scope="module")
+def lognormal_case():
+    rho, mu_ea, s_ea, s_lam = 2e-9, np.log(20.0), 0.1, 0.15
+    mu_lam = np.log(lam_star(ea_m=20.0, rho_cds_m=rho)) - 0.56  # P ≈ 1e-3
+    return dict(rho=rho, mu_ea=mu_ea, s_ea=s_ea, s_lam=s_lam, mu_lam=mu_lam)
+
+
+def _dists(c, mu_lam=None):
+    return {"lam": tj.LogNormal(c["mu_lam"] if mu_lam is None else mu_lam, c["s_lam"]),
+            "ea_m": tj.LogNormal(c["mu_ea"], c["s_ea"])}
+
+
+def test_lognormal_ea_against_quadrature_mc_and_importance(lognormal_case):
+    c = lognormal_case
+    exact = _quadrature(c["mu_lam"], c["s_lam"], c["mu_ea"], c["s_ea"], c["rho"])
+    assert 3e-4 < exact < 3e-3
+    mc = tj.risk(_dists(c), {"rho_cds_m": c["rho"]}, samples=2**19, key=jax.random.key(2),
+                 keep=0)
+    assert abs(mc.probability - exact) < 4.0 * np.sqrt(exact / 2**19)
+    assert mc.interval[0] < exact < mc.interval[1]
+    imp = tj.risk(_dists(c), {"rho_cds_m": c["rho"]}, samples=2**15, key=jax.random.key(3),
+                  method="importance", keep=0)
+    assert imp.interval_method == "normal"
+    assert abs(imp.probability - exact) < 4.0 * imp.std_error
+    assert imp.std_error < 0.05 * exact  # 32x fewer samples, 5x smaller error than MC
+    assert abs(imp.probability - mc.probability) < 4.0 * np.hypot(imp.std_error, mc.std_error)
+    # The design point is on the boundary: λ = λ*(EA/m) there.
+    dp = imp.design_point
+    assert dp["lam"] == pytest.approx(lam_star(ea_m=dp["ea_m"], rho_cds_m=c["rho"]), rel=1e-7)
+
+
+def test_importance_sampling_tail_1e6(lognormal_case):
+    c = lognormal_case
+    mu_lam = np.log(lam_star(ea_m=20.0, rho_cds_m=c["rho"])) - 0.86
+    exact = _quadrature(mu_lam, c["s_lam"], c["mu_ea"], c["s_ea"], c["rho"])
+    assert 1e-7 < exact < 1e-5
+    imp = tj.risk(_dists(c, mu_lam), {"rho_cds_m": c["rho"]}, samples=2**15,
+                  key=jax.random.key(4), method="importance", keep=0)
+    assert abs(imp.probability - exact) < 4.0 * imp.std_error
+    assert imp.std_error < 0.05 * exact
+
+
+def test_wilson_coverage_over_seeds():
+    # 400 independent seeds, n = 2000, P ≈ 0.03: the 95 % Wilson interval must cover
+    # the exact P in 95 % ± 3 binomial s.d. (1.1 %) of the runs.
+    ls = lam_star()
+    a, b = 0.5 * ls, ls / 0.97 + 0.0
+    b = ls + 0.03 * (ls - a) / 0.97
+    exact = (b - ls) / (b - a)
+    hits = 0
+    reps = 400
+    for seed in range(reps):
+        r = tj.risk({"lam": tj.Uniform(a, b)}, samples=2000, key=jax.random.key(seed), keep=0)
+        hits += r.interval[0] <= exact <= r.interval[1]
+    cover = hits / reps
+    assert 0.95 - 3 * 0.011 < cover < min(1.0, 0.95 + 3 * 0.011)
+
+
+def test_wilson_interval_against_formula():
+    # Wilson (1927): the interval's ends are the p with (k/n - p)² = z² p (1 - p)/n,
+    # the roots of a quadratic, here solved by numpy.roots.
+    for k, n, conf in ((7, 100, 0.95), (0, 50, 0.95), (3, 10**6, 0.99), (40, 41, 0.9)):
+        z = stats.norm.ppf(0.5 + conf / 2)
+        ph = k / n
+        roots = np.sort(np.roots([1 + z * z / n, -(2 * ph + z * z / n), ph * ph]).real)
+        lo, hi = wilson_interval(k, n, conf)
+        np.testing.assert_allclose([float(lo), float(hi)], np.clip(roots, 0, 1),
+                                   rtol=1e-10, atol=1e-15)
+
+
+def test_bit_identical_across_chunk_sizes():
+    d = {"lam": tj.LogNormal(np.log(2e-5), 0.2), "ea_m": tj.Uniform(15.0, 25.0)}
+    problem = make_problem(d, {"rho_cds_m": 3e-9}, correlation=[[1.0, 0.3], [0.3, 1.0]])
+    key = jax.random.key(7)
+    n = 5 * BLOCK + 123
+    for shift in (np.zeros(2), np.array([0.8, -0.4])):
+        ref = estimate(problem, key, shift, n, chunk_size=BLOCK)
+        for chunk in (3 * BLOCK, 64 * BLOCK):
+            out = estimate(problem, key, shift, n, chunk_size=chunk)
+            for k in ref:
+                assert np.array_equal(np.asarray(ref[k]), np.asarray(out[k])), (k, chunk)
+    assert int(ref["count"]) <= n
+
+
+def test_samples_beyond_count_are_masked():
+    # n = 1 and n = BLOCK + 1: the count equals a direct classification of those samples.
+    ls = lam_star()
+    d = {"lam": tj.Uniform(0.5 * ls, 1.5 * ls)}
+    problem = make_problem(d, {})
+    key = jax.random.key(11)
+    from tetherjax._risk.sampling import block_normals
+
+    eps = np.concatenate([np.asarray(block_normals(key, j, 1)) for j in range(2)])
+    lam = np.asarray(problem.inputs.transform(jnp.asarray(eps))["lam"])
+    unstable = ~np.asarray(tj.is_stable(tj.Params.paper(lam=jnp.asarray(lam))))
+    for n in (1, BLOCK + 1, 2 * BLOCK):
+        assert int(estimate(problem, key, np.zeros(1), n)["count"]) == int(unstable[:n].sum())
+
+
+def test_no_steady_state_counts_as_unstable():
+    # EA/m below 3 ω² l0 = 0.41772 N/kg: no steady state, counted unstable.
+    r = tj.risk({"ea_m": tj.Uniform(0.2, 0.4)}, {"lam": 1e-6}, samples=5000, keep=100)
+    assert r.probability == 1.0 and r.no_steady_state == 1.0
+    assert np.all(np.isnan(r.margin))
+
+
+def test_user_samples_and_copula():
+    ls = lam_star()
+    values = np.array([0.5, 0.9, 1.1, 2.0]) * ls  # two of four unstable
+    r = tj.risk({"lam": values}, samples=40_000, keep=0)
+    assert abs(r.probability - 0.5) < 4 * np.sqrt(0.25 / 40_000)
+    # Gaussian copula: the normal scores of the samples carry the given correlation.
+    problem = make_problem({"lam": tj.Normal(1e-5, 1e-6), "ea_m": tj.Normal(20.0, 1.0)}, {},
+                           correlation=[[1.0, -0.7], [-0.7, 1.0]])
+    eps = jax.random.normal(jax.random.key(0), (100_000, 2))
+    x = problem.inputs.transform(eps)
+    rho = np.corrcoef(np.asarray(x["lam"]), np.asarray(x["ea_m"]))[0, 1]
+    assert rho == pytest.approx(-0.7, abs=0.01)
+
+
+def test_distribution_maps_against_scipy():
+    z = np.linspace(-5, 5, 41)
+    u = stats.norm.cdf(z)
+    cases = [
+        (tj.Uniform(1.0, 3.0), stats.uniform(1.0, 2.0)),
+        (tj.Normal(2.0, 0.5), stats.norm(2.0, 0.5)),
+        (tj.LogNormal(0.3, 0.4), stats.lognorm(0.4, scale=np.exp(0.3))),
+        (tj.TruncatedNormal(1.0, 2.0, 0.0, 4.0), stats.truncnorm(-0.5, 1.5, 1.0, 2.0)),
+    ]
+    for dist, ref in cases:
+        np.testing.assert_allclose(np.asarray(dist.from_normal(jnp.asarray(z))), ref.ppf(u),
+                                   rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: tj.Uniform(2.0, 1.0), "positive width"),
+    (lambda: tj.Normal(1.0, -0.1), "std"),
+    (lambda: tj.LogNormal(0.0, 0.0), "sigma"),
+    (lambda: tj.TruncatedNormal(0.0, 1.0, 3.0, 2.0), "positive width"),
+    (lambda: tj.Samples([]), "at least one sample"),
+    (lambda: tj.Samples([1.0, float("nan")]), "finite"),
+    (lambda: tj.risk({"lamda": tj.Uniform(1e-5, 2e-5)}), "unknown uncertain input 'lamda'"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5)}, {"ea": 3.0}), "unknown field 'ea'"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5)}, {"ea_m": -1.0}), "ea_m = -1.0"),
+    (lambda: tj.risk({}), "at least one uncertain input"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5)}, samples=0), "samples = 0"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5)}, method="qmc"), "method"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5), "ea_m": tj.Uniform(1.0, 2.0)},
+                     correlation=[[1.0, 1.5], [1.5, 1.0]]), "entries in"),
+    (lambda: tj.risk({"lam": tj.Uniform(1e-5, 2e-5), "ea_m": tj.Uniform(1.0, 2.0)},
+                     correlation=[[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]), "shape"),
+    (lambda: tj.risk({"lam": "wide"}), "not a distribution"),
+    (lambda: tj.risk({"lam": np.array([1e-5])}, method="importance"), "continuous"),
+])
+def test_bad_input_refused(make, match):
+    with pytest.raises(tj.RiskInputError, match=match):
+        make()
