@@ -14,10 +14,14 @@ differentiated -- the implicit-function derivative of the boundary; for a
 distribution parameter θ it passes through the sample map x(ε; θ) as well.
 
 The smoothing bias is P_h - P = O(h²) for a smooth margin density (the kernel is
-symmetric): as h → 0 the estimator becomes the boundary integral of the density over
-g = 0 weighted by the boundary's normal speed.  The variance grows like 1/h, so h is
-a trade; the default h = 0.02 (a 2 % margin band) keeps the bias below the Monte Carlo
-noise at 1e6 samples in the tests, which show the bias vanishing as h halves and agree
+symmetric), about (h²/2) f''/f of the density f of g at 0: as h → 0 the estimator
+becomes the boundary integral of the density over g = 0 weighted by the boundary's
+normal speed.  The variance grows like 1/h, so h is a trade.  With the default
+h = 0.02 a narrow margin distribution (ln-margin s.d. 0.18, P ≈ 0.03) still shows 2 %
+bias, so the estimate is **Richardson-extrapolated**, (4 D_h - D_2h)/3 from the same
+samples, which cancels the h² term (bias O(h⁴); the standard error grows by about a
+third).  The tests show the raw bias shrinking as h² against the exact derivative of a
+1-D quadrature, the extrapolated one agreeing with it within the noise, and agreement
 with central finite differences of the exact-indicator P taken with common random
 numbers.
 """
@@ -73,20 +77,23 @@ def _smooth(log_margin, h):
     return jnp.where(ok, ndtr(-jnp.where(ok, log_margin, 0.0) / h), 1.0)
 
 
-def _block(problem: Problem, theta: dict, key, shift, h, j, mask):
+def _block(problem: Problem, theta: dict, key, shift, h, richardson, j, mask):
     eps = block_normals(key, j, problem.inputs.dim)
     e, w = _weights(eps, shift, mask)
 
     def per_sample(th):
-        v = verdict(problem.with_values(th).params(problem.with_values(th).inputs.transform(e)))
-        return _smooth(v.log_margin, h), v.unstable
+        q = problem.with_values(th)
+        v = verdict(q.params(q.inputs.transform(e)))
+        return _smooth(v.log_margin, h), _smooth(v.log_margin, 2.0 * h), v.unstable
 
     out = {}
-    (s, unstable) = per_sample(theta)
+    s, _, unstable = per_sample(theta)
     for name in theta:
         tangent = {k: jnp.zeros_like(v) for k, v in theta.items()}
         tangent[name] = jnp.ones_like(theta[name])
-        ds = jax.jvp(lambda th: per_sample(th)[0], (theta,), (tangent,))[1]
+        d_h, d_2h = jax.jvp(lambda th: per_sample(th)[:2], (theta,), (tangent,))[1]
+        # Richardson: the O(h²) bias terms of bandwidths h and 2h cancel.
+        ds = jnp.where(richardson, (4.0 * d_h - d_2h) / 3.0, d_h)
         wd = jnp.where(mask, w * ds, 0.0)
         out["d_" + name] = jnp.sum(wd)
         out["d2_" + name] = jnp.sum(wd * wd)
@@ -98,25 +105,26 @@ def _block(problem: Problem, theta: dict, key, shift, h, j, mask):
     return out
 
 
-def _traced(problem, theta, key, shift, h, n, k):
-    return accumulate(lambda j, m: _block(problem, theta, key, shift, h, j, m), n, k)
+def _traced(problem, theta, key, shift, h, richardson, n, k):
+    return accumulate(lambda j, m: _block(problem, theta, key, shift, h, richardson, j, m),
+                      n, k)
 
 
 _traced_jit = jax.jit(_traced, static_argnames=("k",))
 
 
 def sensitivity_sums(problem: Problem, theta: Mapping[str, float], key, shift, h: float,
-                     n: int, chunk_size: int = DEFAULT_CHUNK):
+                     n: int, chunk_size: int = DEFAULT_CHUNK, richardson: bool = True):
     theta = {k: jnp.float64(v) for k, v in theta.items()}
     return jax.device_get(_traced_jit(problem, theta, key, jnp.asarray(shift, jnp.float64),
-                                      jnp.float64(h), jnp.int64(n),
+                                      jnp.float64(h), jnp.bool_(richardson), jnp.int64(n),
                                       k=blocks_per_chunk(chunk_size, n)))
 
 
 def evaluate(problem: Problem, names: Sequence[str], values: Mapping[str, float] | None,
              *, samples: int, key, bandwidth: float = DEFAULT_BANDWIDTH,
              confidence: float = 0.95, chunk_size: int = DEFAULT_CHUNK,
-             shift: Any = None, method: str = "mc") -> Sensitivity:
+             shift: Any = None, method: str = "mc", richardson: bool = True) -> Sensitivity:
     """:func:`risk_sensitivity` on an assembled :class:`Problem`."""
     n = check_run_options(samples, confidence, chunk_size, method)
     if not problem.traceable:
@@ -131,7 +139,7 @@ def evaluate(problem: Problem, names: Sequence[str], values: Mapping[str, float]
              for name in names}
     key = jax.random.key(0) if key is None else key
     shift = np.zeros(problem.inputs.dim) if shift is None else np.asarray(shift, np.float64)
-    sums = sensitivity_sums(problem, theta, key, shift, bandwidth, n, chunk_size)
+    sums = sensitivity_sums(problem, theta, key, shift, bandwidth, n, chunk_size, richardson)
     p, interval, _, _, _ = summarise(sums, n, confidence, method)
     grad = {k: float(sums["d_" + k]) / n for k in theta}
     se = {k: math.sqrt(max(float(sums["d2_" + k]) / n - grad[k] ** 2, 0.0) / n) for k in theta}
@@ -145,12 +153,15 @@ def risk_sensitivity(distributions: Mapping[str, Any], fixed: Mapping[str, Any] 
                      *, wrt: Sequence[str], samples: int = 10**6, key: Any = None,
                      bandwidth: float = DEFAULT_BANDWIDTH, correlation: Any = None,
                      confidence: float = 0.95, chunk_size: int = DEFAULT_CHUNK,
-                     system: Any = None, atmosphere: Any = None) -> Sensitivity:
+                     richardson: bool = True, system: Any = None,
+                     atmosphere: Any = None) -> Sensitivity:
     """dP(unstable)/dθ for design inputs θ (``wrt``): fixed fields (``"ea_m"``; a
     Params field not given takes the Note's value) or distribution parameters
     (``"lam.mu"``, ``"ea_m.high"``).  Smoothed-indicator estimator with bandwidth h
-    in ln(λ*/λ) (module docstring: bias O(h²), checked against common-random-number
-    finite differences in the tests)."""
+    in ln(λ*/λ), Richardson-extrapolated from h and 2h unless ``richardson=False``
+    (module docstring: bias O(h²), O(h⁴) extrapolated; checked against quadrature and
+    common-random-number finite differences in the tests)."""
     problem = make_problem(distributions, fixed, correlation, system, atmosphere)
     return evaluate(problem, tuple(wrt), None, samples=samples, key=key,
-                    bandwidth=bandwidth, confidence=confidence, chunk_size=chunk_size)
+                    bandwidth=bandwidth, confidence=confidence, chunk_size=chunk_size,
+                    richardson=richardson)
