@@ -99,10 +99,26 @@ def test_design_smallest_ea_against_closed_form():
     assert res.iterations <= 12
 
 
+def test_design_of_an_uncertain_inputs_median():
+    # EA/m uniform ±10 % about its design value, λ fixed: unstable ⇔ EA/m < EA*(λ), so
+    # P(θ) = clip((EA* - 0.9 θ)/(0.2 θ), 0, 1) and dP/dθ = -EA*/(0.2 θ²).
+    lam = 2e-5
+    ea_star = float(tj.find_boundary(tj.Params.paper(lam=lam), "ea_m", 1.0, 1e3).value)
+    d = {"ea_m": tj.Uniform(18.0, 22.0)}
+    theta = 1.02 * ea_star
+    problem_value = (ea_star - 0.9 * theta) / (0.2 * theta)
+    from tetherjax._risk.problem import make_problem
+    from tetherjax._risk.sensitivity import evaluate
+    s = evaluate(make_problem(d, {"lam": lam}), ("ea_m",), {"ea_m": theta}, samples=2**17,
+                 key=jax.random.key(12))
+    assert abs(s.probability - problem_value) < 4 * np.sqrt(0.25 / 2**17)
+    assert s.gradient["ea_m"] == pytest.approx(-ea_star / (0.2 * theta**2), rel=0.03)
+
+
 def test_design_and_sensitivity_refuse_bad_names():
     d = {"lam": tj.LogNormal(np.log(2e-5), 0.2)}
-    with pytest.raises(tj.RiskInputError, match="design input 'lam'"):
-        tj.risk_sensitivity(d, wrt=["lam"], samples=100)
+    with pytest.raises(tj.RiskInputError, match="design input 'lamda' must be a field"):
+        tj.risk_sensitivity(d, wrt=["lamda"], samples=100)
     with pytest.raises(tj.RiskInputError, match="no differentiable parameter 'median'"):
         tj.risk_sensitivity(d, wrt=["lam.median"], samples=100)
     with pytest.raises(tj.RiskInputError, match="no ea_m in"):

@@ -144,7 +144,7 @@ def _stats_from_verdict(v, w, mask):
 def _block_stats(problem: Problem, key, shift, j, mask):
     eps = block_normals(key, j, problem.inputs.dim)
     e, w = _weights(eps, shift, mask)
-    v = verdict(problem.params(problem.inputs.transform(e)))
+    v = verdict(problem.params(problem.samples(e)))
     return _stats_from_verdict(v, w, mask)
 
 
@@ -160,7 +160,7 @@ def _host_draw(problem, key, shift, js, n):
     eps = jax.vmap(lambda j: block_normals(key, j, problem.inputs.dim))(js)
     masks = jax.vmap(lambda j: block_mask(j, n))(js)
     e, w = _weights(eps, shift, masks)
-    return problem.inputs.transform(e), w, masks
+    return problem.samples(e), w, masks
 
 
 @jax.jit
@@ -201,7 +201,7 @@ def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHU
 def _margins_traced(problem, key, nb):
     def one(j):
         eps = block_normals(key, j, problem.inputs.dim)
-        return verdict(problem.params(problem.inputs.transform(eps))).log_margin
+        return verdict(problem.params(problem.samples(eps))).log_margin
 
     return jax.lax.map(one, jnp.arange(nb, dtype=jnp.int64)).reshape(-1)
 
@@ -239,7 +239,7 @@ def design_point(problem: Problem, iterations: int = 60, tol: float = 1e-10):
                              "user samples (Samples) have no design point")
 
     def g(u):
-        p = problem.params(problem.inputs.transform(u[None, :]))
+        p = problem.params(problem.samples(u[None, :]))
         return verdict(p).log_margin[0]
 
     step = jax.jit(jax.value_and_grad(g))
@@ -313,7 +313,7 @@ def run(problem: Problem, *, samples: int, key, method: str = "mc",
         shift = np.asarray(shift, dtype=np.float64).reshape(dim)
         beta = float(np.linalg.norm(shift))
         if problem.traceable:
-            x = problem.inputs.transform(jnp.asarray(shift)[None, :])
+            x = problem.samples(jnp.asarray(shift)[None, :])
             design = {k: float(v[0]) for k, v in x.items()}
     else:
         shift = np.zeros(dim)

@@ -43,21 +43,26 @@ class Problem:
     (f107, f107a, ap for NRLMSIS; rho0, scale_height, h0 for the exponential model).
     """
 
-    def __init__(self, inputs: Inputs, fixed: Mapping[str, Any], system=None, atmosphere=None):
+    def __init__(self, inputs: Inputs, fixed: Mapping[str, Any], system=None, atmosphere=None,
+                 scale: Mapping[str, Any] | None = None):
         self.inputs = inputs
         self.fixed = dict(fixed)
         self.system = system
         self.atmosphere = atmosphere
+        self.scale = dict(scale or {})
 
     def tree_flatten(self):
         keys = tuple(sorted(self.fixed))
+        skeys = tuple(sorted(self.scale))
         return (self.inputs, tuple(self.fixed[k] for k in keys), self.system,
-                self.atmosphere), keys
+                self.atmosphere, tuple(self.scale[k] for k in skeys)), (keys, skeys)
 
     @classmethod
-    def tree_unflatten(cls, keys, children):
-        inputs, values, system, atmosphere = children
-        return cls(inputs, dict(zip(keys, values)), system, atmosphere)
+    def tree_unflatten(cls, aux, children):
+        keys, skeys = aux
+        inputs, values, system, atmosphere, scales = children
+        return cls(inputs, dict(zip(keys, values)), system, atmosphere,
+                   dict(zip(skeys, scales)))
 
     @property
     def physical(self) -> bool:
@@ -69,18 +74,30 @@ class Problem:
 
     def with_values(self, theta: Mapping[str, Any]) -> "Problem":
         """A copy with design values replaced: ``name`` (a fixed value, or a field
-        taking its default) or ``input.parameter`` (a distribution's parameter)."""
+        taking its default), ``input.parameter`` (a distribution's parameter), or an
+        uncertain input's own name: its median becomes the value and its spread scales
+        with it (the samples are multiplied by value / median: relative tolerances such
+        as EA ± 10 % are kept)."""
         fixed = dict(self.fixed)
+        scale = dict(self.scale)
         dists = list(self.inputs.dists)
         for name, value in theta.items():
             if "." in name:
                 field, param = name.split(".", 1)
                 i = self.inputs.names.index(field)
                 dists[i] = dists[i].replace(**{param: value})
+            elif name in self.inputs.names:
+                scale[name] = value / median(self.inputs.dists[self.inputs.names.index(name)])
             else:
                 fixed[name] = value
         inputs = Inputs(self.inputs.names, dists, self.inputs.chol)
-        return Problem(inputs, fixed, self.system, self.atmosphere)
+        return Problem(inputs, fixed, self.system, self.atmosphere, scale)
+
+    def samples(self, eps: jax.Array) -> dict[str, jax.Array]:
+        """The uncertain inputs at independent standard normals ``eps`` (..., dim),
+        with the design scales applied."""
+        x = self.inputs.transform(eps)
+        return {k: v * self.scale[k] if k in self.scale else v for k, v in x.items()}
 
     def params(self, x: Mapping[str, jax.Array]) -> Params:
         """The Note's groups for samples ``x`` (traceable path; see :func:`params_host`)."""
@@ -199,8 +216,17 @@ def make_problem(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | No
     return Problem(Inputs(names, dists, jnp.asarray(chol)), fixed, system, atmosphere)
 
 
+def median(dist) -> jax.Array:
+    """The median of a distribution: its sample at the normal variate 0 (traceable)."""
+    return dist.from_normal(jnp.zeros((), jnp.float64))
+
+
 def nominal_fixed_value(problem: Problem, name: str) -> float:
-    """The current value of a design input ``name`` (fixed, else its default)."""
+    """The current value of a design input ``name`` (fixed, else its default; an
+    uncertain input's median)."""
+    if name in problem.inputs.names:
+        return float(median(problem.inputs.dists[problem.inputs.names.index(name)])) * \
+            float(problem.scale.get(name, 1.0))
     if "." in name:
         field, param = name.split(".", 1)
         return float(getattr(problem.inputs.dists[problem.inputs.names.index(field)], param))
@@ -216,8 +242,9 @@ def nominal_fixed_value(problem: Problem, name: str) -> float:
 
 
 def check_design_name(problem: Problem, name: str) -> None:
-    """A design input must be a fixed (or defaulted) field, or a distribution
-    parameter ``input.parameter`` of a continuous distribution."""
+    """A design input must be a field (fixed, defaulted, or uncertain: then its median
+    is designed with the spread scaling along), or a distribution parameter
+    ``input.parameter`` of a continuous distribution."""
     if "." in name:
         field, param = name.split(".", 1)
         if field not in problem.inputs.names:
@@ -230,7 +257,6 @@ def check_design_name(problem: Problem, name: str) -> None:
         return
     allowed = FIELDS if not problem.physical else physical_names(problem.system,
                                                                  problem.atmosphere)
-    if name not in allowed or name in problem.inputs.names:
-        raise RiskInputError(f"design input {name!r} must be a fixed field (one of "
-                             f"{', '.join(a for a in allowed if a not in problem.inputs.names)})"
-                             " or input.parameter")
+    if name not in allowed:
+        raise RiskInputError(f"design input {name!r} must be a field (one of "
+                             f"{', '.join(allowed)}) or input.parameter")

@@ -83,7 +83,7 @@ def _block(problem: Problem, theta: dict, key, shift, h, richardson, j, mask):
 
     def per_sample(th):
         q = problem.with_values(th)
-        v = verdict(q.params(q.inputs.transform(e)))
+        v = verdict(q.params(q.samples(e)))
         return _smooth(v.log_margin, h), _smooth(v.log_margin, 2.0 * h), v.unstable
 
     out = {}
