@@ -77,20 +77,27 @@ def search(problem: Problem, name: str, target: float, lo: float, hi: float, *,
     history: list[tuple[float, float, float, float]] = []
 
     def at(theta: float):
+        """The exact-indicator upper bound U (for the bracket) and the smoothed one
+        U_h with its slope (for Newton: U is a staircase, U_h is smooth)."""
         if not problem.traceable:  # host atmosphere: no gradient, the search bisects
             r = run(problem.with_values({name: theta}), samples=n, key=key, method=method,
                     confidence=confidence, keep=0, shift=shift)
             history.append((theta, r.probability, r.upper, math.nan))
-            return r, r.upper, math.nan
+            return r, r.upper, (math.nan, math.nan)
         s = evaluate(problem, (name,), {name: theta}, samples=n, key=key,
                      bandwidth=bandwidth, confidence=confidence, shift=shift, method=method)
         upper = s.interval[1]
-        slope = _upper_slope(s.probability, n, confidence, method) * s.gradient[name]
+        p_h = s.smoothed_probability
+        if method == "mc":
+            u_h = float(wilson_interval(max(p_h, 0.0) * n, n, confidence)[1])
+        else:
+            u_h = p_h + (upper - s.probability)
+        slope = _upper_slope(max(p_h, 0.0), n, confidence, method) * s.gradient[name]
         history.append((theta, s.probability, upper, slope))
-        return s, upper, slope
+        return s, upper, (u_h, slope)
 
     s_lo, u_lo, _ = at(lo)
-    s_hi, u_hi, slope_hi = at(hi)
+    s_hi, u_hi, smooth_hi = at(hi)
     if u_lo <= target:
         return Design(name, lo, s_lo.probability, s_lo.interval, target, confidence,
                       (lo, u_lo), 0, history)
@@ -102,29 +109,29 @@ def search(problem: Problem, name: str, target: float, lo: float, hi: float, *,
             f"possible is {float(wilson_interval(0, n, confidence)[1]):.2g})")
     a, b, u_a = math.log(lo), math.log(hi), u_lo
     best = (hi, s_hi, u_hi)
-    x, u, slope = b, u_hi, slope_hi
+    x, (u_h, slope) = b, smooth_hi
     iterations = 0
     while b - a > rtol and iterations < max_iter:
         iterations += 1
-        # Newton on ln U(θ) - ln target in ln θ; the slope in ln θ is θ U'/U.
-        dlog = math.exp(x) * slope / max(u, 1e-300)
-        cand = x - (math.log(max(u, 1e-300)) - math.log(target)) / dlog \
-            if dlog < 0 and math.isfinite(dlog) else math.nan
+        # Newton on ln U_h(θ) - ln target in ln θ; the slope in ln θ is θ U_h'/U_h.
+        cand = math.nan
+        if u_h > 0 and math.isfinite(slope) and slope < 0:
+            cand = x - (math.log(u_h) - math.log(target)) / (math.exp(x) * slope / u_h)
         if not (a < cand < b):
             cand = 0.5 * (a + b)
-        # Close the bracket from the other side once the steps are below tolerance.
-        if abs(cand - x) < 0.5 * rtol:
-            cand = min(max(x + (0.5 * rtol if u > target else -0.5 * rtol), a), b)
+        # Once Newton has converged, step just past it to close the bracket.
+        if abs(cand - x) < 0.25 * rtol:
+            cand = x + (0.5 * rtol if x - a < b - x else -0.5 * rtol)
             if not (a < cand < b):
                 cand = 0.5 * (a + b)
         theta = math.exp(cand)
-        s, u_c, slope_c = at(theta)
+        s, u_c, smooth_c = at(theta)
         if u_c <= target:
             b = cand
             best = (theta, s, u_c)
         else:
             a, u_a = cand, u_c
-        x, u, slope = cand, u_c, slope_c
+        x, (u_h, slope) = cand, smooth_c
     theta, s, _ = best
     return Design(name, theta, s.probability, s.interval, target, confidence,
                   (math.exp(a), u_a), iterations, history)

@@ -227,6 +227,15 @@ def margin_samples(problem: Problem, key, keep: int) -> np.ndarray:
     return np.exp(log_m[:keep])
 
 
+def _log_margin_at(problem: Problem, u: jax.Array) -> jax.Array:
+    """g(u) = ln(λ*/λ) at one point u of the independent-normal space."""
+    return verdict(problem.params(problem.samples(u[None, :]))).log_margin[0]
+
+
+_g = jax.jit(_log_margin_at)
+_g_and_grad = jax.jit(jax.value_and_grad(_log_margin_at, argnums=1))
+
+
 def design_point(problem: Problem, iterations: int = 60, tol: float = 1e-10):
     """HL-RF search for the point u* of g(u) = ln(λ*/λ) = 0 nearest the origin of the
     independent-normal space: u ← [(∇g·u - g)/|∇g|²] ∇g, ∇g by autodiff of the closed
@@ -238,28 +247,23 @@ def design_point(problem: Problem, iterations: int = 60, tol: float = 1e-10):
         raise RiskInputError("importance sampling needs continuous distributions; "
                              "user samples (Samples) have no design point")
 
-    def g(u):
-        p = problem.params(problem.samples(u[None, :]))
-        return verdict(p).log_margin[0]
-
-    step = jax.jit(jax.value_and_grad(g))
     u = jnp.zeros(problem.inputs.dim)
     converged = False
     for _ in range(iterations):
-        value, grad = step(u)
+        value, grad = _g_and_grad(problem, u)
         gg = float(jnp.dot(grad, grad))
         if not (math.isfinite(float(value)) and math.isfinite(gg)) or gg == 0.0:
             break
         new = (float(jnp.dot(grad, u)) - float(value)) / gg * grad
         # Damped where a full step would leave the domain with a steady state.
         for _ in range(30):
-            if math.isfinite(float(step(new)[0])):
+            if math.isfinite(float(_g(problem, new))):
                 break
             new = 0.5 * (u + new)
         moved = float(jnp.linalg.norm(new - u))
         u = new
         if moved <= tol * (1.0 + float(jnp.linalg.norm(u))):
-            converged = abs(float(step(u)[0])) < 1e-8
+            converged = abs(float(_g(problem, u))) < 1e-8
             break
     return np.asarray(u), converged
 

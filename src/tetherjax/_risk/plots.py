@@ -19,6 +19,19 @@ def _figure(width: float, height: float):
     return fig
 
 
+def axis_label(name: str) -> str:
+    """``name (unit)`` for a Params field or System input, else the name."""
+    from .._model.params import LONG_NAMES, UNITS
+    from .._physics.system import INPUTS
+
+    base = name.split(".", 1)[0]
+    if "." not in name and base in UNITS:
+        return f"{LONG_NAMES[base]} ({UNITS[base]})"
+    if "." not in name and base in INPUTS:
+        return f"{INPUTS[base][1]} ({INPUTS[base][0]})"
+    return name
+
+
 def plot_margin(r, path: Any = None, title: str = ""):
     """Histogram of log10(λ*/λ) over all samples (weighted for importance sampling),
     unstable side (λ*/λ < 1) shaded, the boundary drawn; returns the Figure."""
@@ -71,7 +84,7 @@ def plot_design_curve(curve, design, spec: dict | None, path: Any = None, title:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_ylim(bottom=floor)
-    ax.set_xlabel(name)
+    ax.set_xlabel(axis_label(name))
     ax.set_ylabel("P(unstable)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)

@@ -56,7 +56,7 @@ class Sensitivity:
         std_error: {name: standard error of the gradient estimate}.
         probability: the exact-indicator P at θ (same samples).
         interval: its interval (Wilson for Monte Carlo).
-        smoothed_probability: P_h.
+        smoothed_probability: P_h (Richardson-extrapolated like the gradient).
         bandwidth: h.
         samples: n.
     """
@@ -87,7 +87,7 @@ def _block(problem: Problem, theta: dict, key, shift, h, richardson, j, mask):
         return _smooth(v.log_margin, h), _smooth(v.log_margin, 2.0 * h), v.unstable
 
     out = {}
-    s, _, unstable = per_sample(theta)
+    s, s2, unstable = per_sample(theta)
     for name in theta:
         tangent = {k: jnp.zeros_like(v) for k, v in theta.items()}
         tangent[name] = jnp.ones_like(theta[name])
@@ -101,7 +101,8 @@ def _block(problem: Problem, theta: dict, key, shift, h, richardson, j, mask):
     wf = jnp.where(fail, w, 0.0)
     out.update(count=jnp.sum(fail, dtype=jnp.int64), sw=jnp.sum(wf), sw2=jnp.sum(wf * wf),
                w=jnp.sum(w), w2=jnp.sum(w * w),
-               smooth=jnp.sum(jnp.where(mask, w * s, 0.0)))
+               smooth=jnp.sum(jnp.where(mask, w * s, 0.0)),
+               smooth2=jnp.sum(jnp.where(mask, w * s2, 0.0)))
     return out
 
 
@@ -145,7 +146,9 @@ def evaluate(problem: Problem, names: Sequence[str], values: Mapping[str, float]
     se = {k: math.sqrt(max(float(sums["d2_" + k]) / n - grad[k] ** 2, 0.0) / n) for k in theta}
     return Sensitivity(names=tuple(names), values=theta, gradient=grad, std_error=se,
                        probability=p, interval=interval,
-                       smoothed_probability=float(sums["smooth"]) / n,
+                       smoothed_probability=(
+                           (4.0 * float(sums["smooth"]) - float(sums["smooth2"])) / (3.0 * n)
+                           if richardson else float(sums["smooth"]) / n),
                        bandwidth=float(bandwidth), samples=n)
 
 
