@@ -42,7 +42,7 @@ from .sampling import (BLOCK, DEFAULT_CHUNK, accumulate, block_mask, block_norma
 
 HIST_LOG10_RANGE = (-3.0, 3.0)
 """Range of log10(λ*/λ) covered by the margin histogram (under/overflow bins beside)."""
-HIST_BINS = 240
+HIST_BINS = 600
 METHODS = ("mc", "importance")
 MAX_SAMPLES = 10**12
 

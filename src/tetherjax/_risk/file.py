@@ -378,7 +378,7 @@ def summary(run: RiskRun) -> str:
         f"{run.spec.name}: {r.samples:,} samples ({'Monte Carlo' if r.method == 'mc' else 'importance sampling'}), "
         f"inputs {', '.join(r.names)}",
         f"  P(unstable) = {r.probability:.4g}   {r.confidence:.0%} {what} interval "
-        f"[{lo:.3g}, {hi:.3g}]",
+        f"[{lo:.4g}, {hi:.4g}]",
     ]
     if r.no_steady_state > 0:
         lines.append(f"  of which no steady state: {r.no_steady_state:.3g}")
