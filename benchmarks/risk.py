@@ -13,7 +13,10 @@ Cases (the Note's groups around its example, EA/m = 20 N/kg, ρ_s C_D S/m = 2e-9
 * ``msis``: F10.7, Ap, C_D and EA through NRLMSIS on the host (small n).
 
 The first call of each case (compilation included) is timed apart; the rate is the
-best of ``--repeats`` later calls.  Accuracy: the ``lam`` and ``groups`` cases are
+best of ``--repeats`` later calls, by the wall clock and by the process's own CPU time
+spread over two cores (on a shared, oversubscribed machine the wall clock also counts
+the other processes' turns; the CPU-time rate is what two idle cores would give, up
+to cache and memory-bandwidth sharing).  Accuracy: the ``lam`` and ``groups`` cases are
 compared with a 1-D Gauss-Hermite quadrature of the same probability.  Timings on a
 shared 2-core machine are noisy (other processes compete for the cores): compare the
 ratios within one run.
@@ -42,15 +45,23 @@ import tetherjax as tj
 RHO, EA = 2e-9, 20.0
 
 
+CPU_TIME = {}
+
+
 def timed(fn, repeats):
+    """First call (compilation included), best wall time of the repeats, and the CPU
+    time this process used in the best repeat (all threads)."""
     t0 = time.perf_counter()
     out = fn()
     first = time.perf_counter() - t0
-    best = np.inf
+    best, cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
+        wall, used = time.perf_counter() - t0, time.process_time() - c0
+        if wall < best:
+            best, cpu = wall, used
+    CPU_TIME["last"] = cpu
     return out, first, best
 
 
@@ -84,13 +95,17 @@ def main() -> None:
 
     def report(case, samples, first, best, p, ref, note=""):
         rate = samples / best
+        # On a shared machine the wall clock counts other processes' turns too; the
+        # process's own CPU time, spread over 2 cores, is what 2 idle cores would take.
+        cpu_rate = samples / (CPU_TIME["last"] / 2.0)
         err = "" if ref is None else f"{abs(p - ref) / ref:.2e}"
         rows.append(dict(case=case, samples=samples, first_s=round(first, 2),
                          best_s=round(best, 3), samples_per_s=f"{rate:.3g}",
+                         samples_per_2_cpu_s=f"{cpu_rate:.3g}",
                          probability=f"{p:.5g}", reference=("" if ref is None else f"{ref:.5g}"),
                          rel_error=err, note=note))
         print(f"{case:20s} n={samples:>11,}  first {first:6.2f} s  best {best:7.3f} s  "
-              f"{rate:9.3g} samples/s  P = {p:.5g}" + (f"  (quadrature {ref:.5g}, "
+              f"{rate:9.3g} samples/s (wall), {cpu_rate:9.3g} per 2 CPU-s  P = {p:.5g}" + (f"  (quadrature {ref:.5g}, "
               f"rel. error {err})" if ref is not None else "") + (f"  {note}" if note else ""))
 
     # Baseline: the normals alone, drawn block by block exactly as risk() does.
@@ -156,7 +171,7 @@ def main() -> None:
         w.writeheader()
         w.writerows(rows)
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"jax {jax.__version__}; wrote {out}")
+          f"load average {os.getloadavg()[0]:.1f}, jax {jax.__version__}; wrote {out}")
 
 
 if __name__ == "__main__":
