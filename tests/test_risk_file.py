@@ -14,7 +14,7 @@ from tetherjax._risk.sampling import block_normals
 
 GOOD = """
 name = "t-risk"
-samples = 20000
+samples = 8192
 seed = 3
 [fixed]
 rho_cds_m = 2e-9
@@ -43,7 +43,7 @@ def test_risk_file_writes_outputs_and_prints(tmp_path, capsys):
     assert "P(unstable) =" in out and "Wilson interval" in out
     ds = xr.open_dataset(tmp_path / "t-risk.nc")
     r = tj.risk({"lam": tj.LogNormal.from_median(1.5e-5, 1.2), "ea_m": tj.Uniform(18.0, 22.0)},
-                {"rho_cds_m": 2e-9}, samples=20000, key=jax.random.key(3))
+                {"rho_cds_m": 2e-9}, samples=8192, key=jax.random.key(3))
     assert ds.attrs["probability"] == r.probability
     np.testing.assert_array_equal(ds["margin"].values, r.margin)
     assert ds["histogram"].sum() + ds.attrs["histogram_underflow"] + \

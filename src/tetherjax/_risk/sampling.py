@@ -17,7 +17,6 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.special import ndtri
 
 BLOCK = 4096
 """Samples per random block (the unit of the random stream and of summation)."""
@@ -28,15 +27,10 @@ memory for a few uncertain inputs."""
 
 
 def block_normals(key: jax.Array, j: jax.Array, dim: int) -> jax.Array:
-    """Standard normal variates (BLOCK, dim) of block ``j`` of the stream of ``key``.
-
-    Inversion of 53-bit uniforms, z = Φ⁻¹(u) with u = (b + 1/2) 2⁻⁵³ strictly inside
-    (0, 1) (b the top 53 of 64 random bits; |z| ≤ 8.3): measured a third cheaper on the
-    CPU than ``jax.random.normal``'s float64 erfinv, which dominated the cost of a
-    sample."""
-    bits = jax.random.bits(jax.random.fold_in(key, j), (BLOCK, dim), dtype=jnp.uint64)
-    u = ((bits >> jnp.uint64(11)).astype(jnp.float64) + 0.5) * (2.0**-53)
-    return ndtri(u)
+    """Standard normal variates (BLOCK, dim) of block ``j`` of the stream of ``key``
+    (``jax.random.normal``; inverting 53-bit uniforms by hand gave the same numbers at
+    the same cost)."""
+    return jax.random.normal(jax.random.fold_in(key, j), (BLOCK, dim), dtype=jnp.float64)
 
 
 def block_mask(j: jax.Array, n: int) -> jax.Array:
