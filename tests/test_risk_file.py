@@ -60,7 +60,7 @@ def test_risk_file_writes_outputs_and_prints(tmp_path, capsys):
     (("low = 18.0", "low = 23.0"), "positive width"),
     (("gsd = 1.2", "gsd = 0.8"), "gsd"),
     (("[inputs.lam]", "[inputs.lamda]"), "unknown uncertain input 'lamda'"),
-    (("samples = 20000", "samples = -5"), "samples"),
+    (("samples = 8192", "samples = -5"), "samples"),
     (("seed = 3", "seeds = 3"), "unknown key"),
     (("rho_cds_m = 2e-9", "rho_cds_m = -2e-9"), "rho_cds_m = -2e-09"),
     (("median = 1.5e-5", "median = 1.5e-5\nmu = 1.0"), "give mu and sigma, or median and gsd"),

@@ -166,36 +166,43 @@ def _host_draw(problem, key, shift, js, n):
 @jax.jit
 def _host_stats(p, w, masks):
     v = jax.tree.map(lambda a: a.reshape(masks.shape), verdict(p))
-    return jax.vmap(_stats_from_verdict)(v, w, masks)
+    return jax.vmap(_stats_from_verdict)(v, w, masks), v.log_margin.reshape(-1)
 
 
-def _estimate_host(problem, key, shift, n, chunk_size):
+def _estimate_host(problem, key, shift, n, chunk_size, keep=0):
     """Host atmospheres (NRLMSIS): the same blocks and per-block sums, the operating
-    point solved on the host for a chunk of blocks at a time, summed in block order."""
+    point solved on the host for a chunk of blocks at a time, summed in block order.
+    Also returns ln(λ*/λ) of the first ``keep`` samples."""
     from .._physics.system import operating_point
 
     nb = n_blocks(n)
     k = max(1, min(chunk_size // BLOCK, nb))
     total = None
+    kept = []
     for c in range(-(-nb // k)):
         js = jnp.arange(c * k, c * k + k, dtype=jnp.int64)
         x, w, masks = _host_draw(problem, key, shift, js, n)
         system, atmosphere = problem.physical_inputs({a: np.asarray(b) for a, b in x.items()})
         p = operating_point(system, atmosphere).params
-        stats = jax.device_get(_host_stats(p, w, masks))
+        stats, log_margin = jax.device_get(_host_stats(p, w, masks))
+        if sum(len(m) for m in kept) < keep:
+            kept.append(np.asarray(log_margin))
         for b in range(k):
             one = {a: v[b] for a, v in stats.items()}
             total = one if total is None else {a: total[a] + one[a] for a in total}
+    total["log_margin"] = np.concatenate(kept)[:keep] if kept else np.zeros(0)
     return total
 
 
-def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHUNK):
-    """The weighted sums of every block (see the module docstring), as numpy."""
+def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHUNK,
+             keep: int = 0):
+    """The weighted sums of every block (see the module docstring), as numpy; on the
+    host path also ``log_margin`` of the first ``keep`` samples."""
     shift = jnp.asarray(shift, jnp.float64)
     if problem.traceable:
         k = blocks_per_chunk(chunk_size, n)
         return jax.device_get(_estimate_jit(problem, key, shift, jnp.int64(n), k=k))
-    return _estimate_host(problem, key, shift, n, chunk_size)
+    return _estimate_host(problem, key, shift, n, chunk_size, keep)
 
 
 def _margins_traced(problem, key, nb):
@@ -213,17 +220,10 @@ def margin_samples(problem: Problem, key, keep: int) -> np.ndarray:
     """λ*/λ of the first ``keep`` samples of the plain Monte Carlo stream."""
     if keep <= 0:
         return np.zeros(0)
-    nb = n_blocks(keep)
-    if problem.traceable:
-        log_m = np.asarray(_margins_jit(problem, key, nb=nb))
-    else:
-        from .._physics.system import operating_point
-
-        x, _, _ = _host_draw(problem, key, jnp.zeros(problem.inputs.dim),
-                             jnp.arange(nb, dtype=jnp.int64), nb * BLOCK)
-        system, atmosphere = problem.physical_inputs(
-            {a: np.asarray(b).reshape(-1) for a, b in x.items()})
-        log_m = np.asarray(verdict(operating_point(system, atmosphere).params).log_margin)
+    if not problem.traceable:
+        return np.exp(_estimate_host(problem, key, np.zeros(problem.inputs.dim), keep,
+                                     DEFAULT_CHUNK, keep)["log_margin"])
+    log_m = np.asarray(_margins_jit(problem, key, nb=n_blocks(keep)))
     return np.exp(log_m[:keep])
 
 
@@ -321,14 +321,19 @@ def run(problem: Problem, *, samples: int, key, method: str = "mc",
             design = {k: float(v[0]) for k, v in x.items()}
     else:
         shift = np.zeros(dim)
-    sums = estimate(problem, key, shift, n, chunk_size)
+    keep = min(int(keep), n)
+    sums = estimate(problem, key, shift, n, chunk_size, keep)
     p, interval, interval_method, se, ess = summarise(sums, n, confidence, method)
+    if "log_margin" in sums:  # host path: kept from the same pass (shift 0: MC only)
+        margin = np.exp(sums.pop("log_margin"))
+    else:
+        margin = margin_samples(problem, key, keep)
     lo, hi = HIST_LOG10_RANGE
     return Risk(
         probability=p, interval=interval, interval_method=interval_method,
         confidence=float(confidence), samples=n, unstable_samples=int(sums["count"]),
         no_steady_state=float(sums["no_steady"]) / n, std_error=se,
-        effective_samples=ess, margin=margin_samples(problem, key, min(int(keep), n)),
+        effective_samples=ess, margin=margin,
         histogram_edges=np.linspace(lo, hi, HIST_BINS + 1),
         histogram=np.asarray(sums["hist"]) / n, method=method, shift=shift,
         design_point=design, beta=beta, names=problem.inputs.names,
