@@ -206,3 +206,17 @@ def test_distribution_maps_against_scipy():
 def test_bad_input_refused(make, match):
     with pytest.raises(tj.RiskInputError, match=match):
         make()
+
+
+def test_importance_interval_coverage_over_seeds():
+    # λ lognormal alone: P = 1 - Φ((ln λ* - μ)/σ) = 1e-4 exactly; 150 seeds of 1024
+    # importance samples.  The normal-approximation interval must cover P in
+    # 95 % ± 3 binomial s.d. (5.3 %) of the runs.
+    ls, sigma = lam_star(), 0.2
+    mu = np.log(ls) - sigma * stats.norm.isf(1e-4)
+    hits, reps = 0, 150
+    for seed in range(reps):
+        r = tj.risk({"lam": tj.LogNormal(mu, sigma)}, samples=1024, key=jax.random.key(seed),
+                    method="importance", keep=0)
+        hits += r.interval[0] <= 1e-4 <= r.interval[1]
+    assert 0.95 - 0.053 < hits / reps <= 1.0
