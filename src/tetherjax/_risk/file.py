@@ -134,11 +134,27 @@ def _atmosphere(path: Path, table: Any):
     try:
         if model == "msis":
             preset = t.pop("preset", None)
+            tabulate = t.pop("tabulate", False)
+            levels = t.pop("f107_levels", None)
             kw = {k: (_number(path, v, f"atmosphere.{k}") if k not in ("date", "orbit_average")
                       else v) for k, v in t.items()}
-            if preset is not None:
-                return MSISAtmosphere.from_preset(preset, **kw)
-            return MSISAtmosphere(**kw)
+            atm = MSISAtmosphere.from_preset(preset, **kw) if preset is not None \
+                else MSISAtmosphere(**kw)
+            if not tabulate:
+                if levels is not None:
+                    raise _err(path, "atmosphere.f107_levels", "needs tabulate = true")
+                return atm
+            # The traceable NRLMSIS table (F10.7 levels: f107 becomes an input, with the
+            # 81-day mean equal to it and Ap fixed).
+            if not hasattr(atm, "tabulate"):
+                raise _err(path, "atmosphere.tabulate", "this tetherjax has no tabulated "
+                           "NRLMSIS")
+            if levels is not None:
+                if not isinstance(levels, list) or len(levels) < 2:
+                    raise _err(path, "atmosphere.f107_levels", "must be at least two numbers")
+                levels = [_number(path, v, "atmosphere.f107_levels") for v in levels]
+                return atm.tabulate(f107=np.asarray(levels))
+            return atm.tabulate()
         if model == "exponential":
             if t.pop("note", False):
                 if t:
