@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 
 def register(sub) -> None:
@@ -16,7 +17,9 @@ def register(sub) -> None:
         description="Print the Note's steady state, Eq. (21), the exact λ* and Table 1 "
         "beside the printed values, and write Fig. 2 as a PNG.",
     )
-    paper.add_argument("-o", "--out", default="results", help="folder for the PNG (default results/)")
+    paper.add_argument("-o", "--output", dest="out", default="results", metavar="DIR",
+                       help="folder for the PNG (default results/; an existing PNG is replaced)")
+    paper.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
     paper.add_argument("--json", action="store_true", help="print the comparison as JSON")
     paper.set_defaults(func=run_paper)
 
@@ -50,10 +53,12 @@ def run_paper(args: argparse.Namespace) -> int:
     from .._paper.figures import plot_unstable_mode
     from .._paper.reproduction import steady_state_rows, summary_values, table1_rows
 
+    from .._output.atomic import check_writable_folder as _writable_folder
+
+    _writable_folder(Path(args.out), "-o/--output")  # before anything is printed
     steady = steady_state_rows()
     table = table1_rows()
     summary = summary_values()
-    from pathlib import Path
 
     png = plot_unstable_mode(Path(args.out) / "paper_fig2.png")
     if args.json:
@@ -90,7 +95,7 @@ def run_point(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .main import params_from_args
-    from .._equilibrium.steady_state import equilibrium
+    from .._equilibrium.steady_state import MAX_TETHER_TO_RADIUS, equilibrium
     from .._spectrum.quartic import eigenvalues
     from .._stability.routh_hurwitz import is_stable, lambda_crit, lambda_crit_approx
 
@@ -116,6 +121,11 @@ def run_point(args: argparse.Namespace) -> int:
         "stable": bool(stable),
         "lambda_crit": float(lam_star),
         "lambda_crit_approx": float(lam_approx),
+        "assumptions": {
+            "l_over_radius": float(eq.l) / float(p.radius),
+            "max_l_over_radius": MAX_TETHER_TO_RADIUS,
+            "hold": bool(float(eq.l) / float(p.radius) <= MAX_TETHER_TO_RADIUS),
+        },
     }
     if args.json:
         print(json.dumps(json_safe(result), indent=2))
@@ -128,7 +138,16 @@ def run_point(args: argparse.Namespace) -> int:
     for v in vals:
         print(f"  {v.real: .6e} {v.imag:+.6e}i")
     verdict = "STABLE" if result["stable"] else "UNSTABLE"
+    a = result["assumptions"]
+    if not a["hold"]:
+        verdict += " of the equations, but OUTSIDE THE MODEL (see below)"
     print(f"Growth rate: {growth:.6e} 1/s -> {verdict} (exact Routh-Hurwitz)")
     print(f"Critical λ: exact λ* = {result['lambda_crit']:.6e} 1/m, "
           f"Eq. (21) {result['lambda_crit_approx']:.6e} 1/m (λ = {float(p.lam):.6e})")
+    state = "holds" if a["hold"] else (
+        "VIOLATED: the Note linearises gravity in X/R, Z/R (Eq. (9)); "
+        "the equations no longer describe this system"
+    )
+    print(f"Model assumption: l_s/R = {a['l_over_radius']:.3g} "
+          f"{'<=' if a['hold'] else '>'} {a['max_l_over_radius']:g}, {state}")
     return 0
