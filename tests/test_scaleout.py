@@ -19,7 +19,7 @@ import xarray as xr
 import tetherjax as tj
 import tetherjax._sweep.store as store_module
 import tetherjax._sweep.sharding as sharding_module
-import tetherjax._sweep.engine as sweep_module
+import tetherjax._sweep.grid as sweep_module
 from tetherjax._cli.main import main
 from tetherjax._sweep.store import StoreMismatchError, block_shape, dry_run, store_status
 
@@ -30,7 +30,7 @@ EA = np.geomspace(0.3, 200.0, 13)
 RHO = np.geomspace(1e-11, 2e-8, 6)
 AXES = {"ea_m": EA, "lam": LAM, "rho_cds_m": RHO}
 QUICK = ["stable", "lambda_crit", "X"]  # no spectrum: fast to compile
-SMALL_TILES = "import tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
+SMALL_TILES = "import tetherjax._sweep.grid as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
 ENV = dict(os.environ, TETHERJAX_CACHE_DIR="off", JAX_PLATFORMS="cpu")
 
 

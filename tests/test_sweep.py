@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-import tetherjax._sweep.engine as sweep_module
+import tetherjax._sweep.grid as sweep_module
 from tetherjax._sweep.engine import LAMBDA_FREE, QUANTITIES
 
 # A small 3-D grid that reaches every corner: EA/m below 3 ω² l0 = 0.418 N/kg and

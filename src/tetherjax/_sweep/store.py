@@ -7,7 +7,7 @@ variable (λ-free variables, which lack the λ dimension, are chunked by the blo
 other sides and written by the blocks at the first λ block).  A block is evaluated
 by the sweep kernel on its own slice of the axes, padded to the full block shape at
 the grid's edges (so there is one compiled program), and D blocks go out at a time,
-one per local device (:class:`tetherjax._sweep.engine._Kernel`).
+one per local device (:class:`tetherjax._sweep.tiles._Kernel`).
 
 Crash safety (the marker protocol).  ``PATH/.tetherjax/done/<block index>`` says
 that every chunk of that block is written: it is created *after* the block's data,
@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._model.params import LONG_NAMES, UNITS
-from .engine import (
+from .grid import (
     _MODE_FIELDS,
     QUANTITIES,
     QUANTITY_META,
@@ -56,13 +56,10 @@ from .engine import (
     _check_chunk_size,
     _check_fixed,
     _check_quantities,
-    _copy_out,
-    _host_arrays,
-    _Kernel,
     _plan,
-    _progress,
     infer_spacing,
 )
+from .tiles import _copy_out, _host_arrays, _Kernel, _progress
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -369,7 +366,7 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
         return _Blocks(names, sizes, _open_existing(path, spec, fp)), spec
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
     plan = _plan(axes, wanted, chunk)
-    from .engine import _dataset
+    from .tiles import _dataset
 
     # The global attributes of an in-memory sweep, plus the store's own.
     template = _dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {}, {})
