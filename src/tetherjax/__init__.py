@@ -79,7 +79,8 @@ from ._physics.atmosphere import SOLAR_ACTIVITY as SOLAR_ACTIVITY  # noqa: E402
 from ._physics.atmosphere import Atmosphere as Atmosphere  # noqa: E402
 from ._physics.atmosphere import AtmosphereSample as AtmosphereSample  # noqa: E402
 from ._physics.atmosphere import ExponentialAtmosphere as ExponentialAtmosphere  # noqa: E402
-from ._physics.atmosphere import MSISAtmosphere as MSISAtmosphere  # noqa: E402
+from ._physics.msis import MSISAtmosphere as MSISAtmosphere  # noqa: E402
+from ._physics.table import TabulatedAtmosphere as TabulatedAtmosphere  # noqa: E402
 from ._physics.system import CriticalInput as CriticalInput  # noqa: E402
 from ._physics.system import OperatingPoint as OperatingPoint  # noqa: E402
 from ._physics.system import Status as Status  # noqa: E402

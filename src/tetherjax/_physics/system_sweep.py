@@ -51,7 +51,8 @@ from typing import Any
 
 import numpy as np
 
-from .atmosphere import SOLAR_ACTIVITY, ExponentialAtmosphere, MSISAtmosphere
+from .atmosphere import SOLAR_ACTIVITY, ExponentialAtmosphere
+from .msis import MSISAtmosphere
 from .._model.params import LONG_NAMES as PARAM_LONG_NAMES
 from .._model.params import UNITS as PARAM_UNITS
 from .._model.params import ParameterError
