@@ -81,13 +81,13 @@ from ._physics.atmosphere import AtmosphereSample as AtmosphereSample  # noqa: E
 from ._physics.atmosphere import ExponentialAtmosphere as ExponentialAtmosphere  # noqa: E402
 from ._physics.msis import MSISAtmosphere as MSISAtmosphere  # noqa: E402
 from ._physics.table import TabulatedAtmosphere as TabulatedAtmosphere  # noqa: E402
-from ._physics.system import CriticalInput as CriticalInput  # noqa: E402
-from ._physics.system import OperatingPoint as OperatingPoint  # noqa: E402
-from ._physics.system import Status as Status  # noqa: E402
+from ._physics.critical import CriticalInput as CriticalInput  # noqa: E402
+from ._physics.operating_point import OperatingPoint as OperatingPoint  # noqa: E402
+from ._physics.operating_point import Status as Status  # noqa: E402
 from ._physics.system import System as System  # noqa: E402
-from ._physics.system import critical_input as critical_input  # noqa: E402
-from ._physics.system import operating_point as operating_point  # noqa: E402
-from ._physics.system import params_from_system as params_from_system  # noqa: E402
+from ._physics.critical import critical_input as critical_input  # noqa: E402
+from ._physics.operating_point import operating_point as operating_point  # noqa: E402
+from ._physics.operating_point import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---
 
 try:

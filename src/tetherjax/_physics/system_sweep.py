@@ -56,7 +56,8 @@ from .msis import MSISAtmosphere
 from .._model.params import LONG_NAMES as PARAM_LONG_NAMES
 from .._model.params import UNITS as PARAM_UNITS
 from .._model.params import ParameterError
-from .system import INPUTS, NOTE_HARDWARE, STATUS_MEANING, System
+from .operating_point import STATUS_MEANING
+from .system import INPUTS, NOTE_HARDWARE, System
 
 TOP_KEYS = ("name", "description", "system", "atmosphere", "axes", "stabilise", "plot")
 MODELS = ("msis", "exponential")
@@ -462,7 +463,8 @@ def compute(spec: Spec, quiet: bool = True):
     import xarray as xr
 
     from .. import __version__
-    from .system import critical_input, operating_point
+    from .critical import critical_input
+    from .operating_point import operating_point
 
     dims = tuple(a.name for a in spec.axes)
     shape = tuple(a.values.size for a in spec.axes)
@@ -583,7 +585,7 @@ def _derived(p) -> dict[str, np.ndarray]:
     import jax
 
     from .._model.params import Params
-    from .system import pad_size
+    from .operating_point import pad_size
 
     p = p.broadcast()
     shape = p.shape

@@ -1,0 +1,103 @@
+"""The critical value of one physical input: where a System changes stability along it,
+with the operating point (subsatellite altitude, ρ_s, λ) re-solved at every trial.
+
+:func:`critical_input` bisects on the host with any atmosphere (the reference);
+:func:`critical_value` is pure JAX for traceable atmospheres (the tabulated NRLMSIS or
+the exponential model): bisection on the sign of the Hurwitz determinant, with its
+derivative from the implicit function theorem (``jax.lax.custom_root``), never from
+the iterations.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model.params import ParameterError
+from .._stability.routh_hurwitz import is_stable
+from .operating_point import operating_point
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .atmosphere import Atmosphere
+    from .system import System
+
+
+_stable_jit = jax.jit(is_stable)
+
+
+class CriticalInput(NamedTuple):
+    """Where a system changes stability along one physical input.
+
+    Attributes:
+        value: the input's value on the exact stability boundary (its unit), NaN where
+            the bracket holds no boundary.
+        stable_above: True if values above ``value`` are stable (e.g. a stiffer tether),
+            False if values below are.
+        found: True where the bracket held one change of stability with a valid steady
+            state on both sides.
+    """
+
+    value: Any
+    stable_above: Any
+    found: Any
+
+
+def critical_input(
+    make_system: Callable[[Any], System],
+    atmosphere: Atmosphere,
+    lo: float,
+    hi: float,
+    *,
+    rtol: float = 1e-6,
+) -> CriticalInput:
+    """The value of one physical input at which the linearized motion is marginally
+    stable (exact Routh-Hurwitz boundary, :func:`~tetherjax.is_stable`), with the
+    operating point -- the subsatellite altitude, ρ_s and λ -- re-solved at every trial.
+
+    Bisection in log space on [lo, hi] (both > 0), vectorised over every point of the
+    system's shape, to a relative precision ``rtol``.  The input is assumed to cross the
+    boundary once inside the bracket (checked at its ends: no change of stability gives
+    NaN and ``found`` False).
+
+    Args:
+        make_system: maps an array of trial values (broadcast to the result's shape) to a
+            System, e.g. ``lambda ea: System.note(altitude=h, ea=ea)``.
+        atmosphere: the atmosphere model.
+        lo, hi: the bracket (unit of the input).
+        rtol: relative precision of the result.
+
+    Returns:
+        :class:`CriticalInput`.
+    """
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise ParameterError(f"the bracket [{lo!r}, {hi!r}] must satisfy 0 < lo < hi < inf")
+
+    shape = tuple(np.broadcast_shapes(make_system(jnp.float64(lo)).shape, atmosphere.shape))
+
+    def probe(value):
+        op = operating_point(make_system(value), atmosphere)
+        stable = _stable_jit(op.params)
+        return np.asarray(stable & op.valid), np.asarray(op.valid)
+
+    a = np.full(shape, math.log(lo))
+    b = np.full(shape, math.log(hi))
+    stable_a, _ = probe(jnp.asarray(np.exp(a)))
+    stable_b, _ = probe(jnp.asarray(np.exp(b)))
+    steps = max(1, math.ceil(math.log2(math.log(hi / lo) / rtol)))
+    for _ in range(steps):
+        mid = 0.5 * (a + b)
+        stable_m, _ = probe(jnp.asarray(np.exp(mid)))
+        same_as_a = stable_m == stable_a
+        a = np.where(same_as_a, mid, a)
+        b = np.where(same_as_a, b, mid)
+    # The unstable side must have a steady state, or the "boundary" is the edge of
+    # existence (e.g. a tether too soft to hold the gravity-gradient load).
+    _, valid_at_a = probe(jnp.asarray(np.exp(a)))
+    _, valid_at_b = probe(jnp.asarray(np.exp(b)))
+    found = (stable_a != stable_b) & valid_at_a & valid_at_b
+    value = np.where(found, np.exp(0.5 * (a + b)), np.nan)
+    return CriticalInput(value=value, stable_above=np.asarray(stable_b), found=found)
