@@ -10,20 +10,23 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-from tetherjax._physics.system_sweep import (
-    SweepFileError,
-    _plot_lines,
-    _plot_map,
-    parse_spec,
-    run_sweep_file,
-)
+from tetherjax._output.system_plots import _plot_lines, _plot_map
+from tetherjax._sweep.errors import SweepFileError
+from tetherjax._sweep.file import run_sweep_file as _run_file
+from tetherjax._sweep.physical import parse_spec
+
+
+def run_sweep_file(path, data, out_dir, quiet=True, **kw):
+    """The one runner: (dataset, png path)."""
+    run = _run_file(path, out_dir, quiet=quiet, **kw)
+    return run.dataset, run.png_path
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
 SHIPPED = sorted(SWEEPS.glob("altitude-*.toml"))
 
 SMALL_LINES = """
 name = "small-lines"
-[system]
+[fixed]
 mass = 400.0
 [atmosphere]
 model = "msis"
@@ -86,30 +89,35 @@ def test_lines_sweep_matches_direct_evaluation(lines_run):
     assert png == tmp / "out" / "small-lines.png" and png.stat().st_size > 10_000
     assert ds.sizes == {"altitude": 3, "preset": 2}
     for name in ("lam", "rho_cds_m", "ea_m", "growth_rate", "stable", "lambda_crit",
-                 "lambda_crit_approx", "valid", "sub_altitude", "status", "ea_crit", "mass"):
+                 "lambda_crit_approx", "valid", "sub_altitude", "status", "ea_crit", "margin"):
         assert name in ds, name
     alts = ds.altitude.values
-    for j, preset in enumerate(ds.preset.values):
-        atm = tj.MSISAtmosphere.from_preset(str(preset))
-        op = tj.operating_point(tj.System.note(altitude=alts, mass=400.0), atm)
+    presets = [str(v) for v in ds.preset.values]
+    # The engine's table: one case per preset, in the axis order.
+    bank = tj.MSISAtmosphere(**{k: np.array([tj.SOLAR_ACTIVITY[n][k] for n in presets])
+                                for k in ("f107", "f107a", "ap")}).tabulate()
+    for j, preset in enumerate(presets):
+        table = bank.replace(case=j)
+        op = tj.operating_point(tj.System.note(altitude=alts, mass=400.0), table)
         point = ds.isel(preset=j)
         for f in tj.FIELDS:
-            np.testing.assert_allclose(point[f].values, getattr(op.params, f), rtol=1e-12)
-        np.testing.assert_allclose(point.growth_rate, tj.growth_rate(op.params), rtol=1e-10)
+            np.testing.assert_allclose(point[f].values, getattr(op.params, f), rtol=1e-9)
+        np.testing.assert_allclose(point.growth_rate, tj.growth_rate(op.params), rtol=1e-8)
         np.testing.assert_array_equal(point.stable, tj.is_stable(op.params))
-        np.testing.assert_allclose(point.lambda_crit, tj.lambda_crit(op.params), rtol=1e-12)
+        np.testing.assert_allclose(point.lambda_crit, tj.lambda_crit(op.params), rtol=1e-9)
         np.testing.assert_allclose(point.ea_m, 1e4 / 400.0)
-        # the critical EA separates stable from unstable at each altitude
+        # against the host (pymsis) reference path: the table's accuracy
+        host = tj.operating_point(tj.System.note(altitude=alts, mass=400.0),
+                                  tj.MSISAtmosphere.from_preset(preset))
+        np.testing.assert_allclose(point.lam, host.params.lam, rtol=5e-4)
+        np.testing.assert_allclose(point.rho_cds_m, host.params.rho_cds_m, rtol=1e-4)
+        # the critical EA separates stable from unstable at each altitude (host path)
         ea = point.ea_crit.values
-        for factor, stable in ((1.001, True), (0.999, False)):
+        for factor, stable in ((1.01, True), (0.99, False)):
             q = tj.operating_point(tj.System.note(altitude=alts, mass=400.0, ea=ea * factor),
-                                   atm).params
+                                   tj.MSISAtmosphere.from_preset(preset)).params
             assert (np.asarray(tj.is_stable(q)) == stable).all()
         np.testing.assert_array_equal(point.stable, ea < 1e4)
-    # the scalar front end agrees with the batch
-    p = tj.params_from_system(tj.System.note(altitude=float(alts[1]), mass=400.0),
-                              tj.MSISAtmosphere.from_preset("solar-max"))
-    assert np.isclose(float(ds.lam.isel(altitude=1, preset=1)), p.lam, rtol=1e-12)
     assert np.allclose(ds.ea_m_crit, ds.ea_crit / 400.0)
     ds.to_netcdf(tmp / "out" / "small-lines.nc")
     back = xr.open_dataset(tmp / "out" / "small-lines.nc")
@@ -146,7 +154,8 @@ def test_map_sweep_and_plot(map_run):
     stable = ds.stable.values
     assert np.array_equal(stable, ds.tether_diameter.values[None, :] > crit)
     # a thicker tether is stiffer (EA ∝ d²) and drags more (S = 2 m² + d × 6.667 km)
-    np.testing.assert_allclose(ds.area.values, 2.0 + ds.tether_diameter.values[None, :]
+    area = ds.rho_cds_m.values / ds.density.values * 500.0 / 2.2
+    np.testing.assert_allclose(area, 2.0 + ds.tether_diameter.values[None, :]
                                * 8 / 1.2e-3 * np.ones((3, 1)), rtol=1e-12)
     spec = parse_spec(path, data)
     from matplotlib.figure import Figure
@@ -161,7 +170,7 @@ def test_map_sweep_and_plot(map_run):
 def test_other_physical_axes(tmp_path):
     text = """
 name = "mass-modulus"
-[system]
+[fixed]
 altitude = 230e3
 [atmosphere]
 f107 = 100.0
@@ -190,13 +199,15 @@ values = [300e3, 400e3]
     ds, _ = run_sweep_file(path, data, tmp_path, quiet=True)
     one = tj.operating_point(tj.System.note(altitude=400e3),
                              tj.MSISAtmosphere(f107=200.0, f107a=150.0, ap=10.0))
-    assert np.isclose(float(ds.lam.sel(f107=200.0, altitude=400e3)), float(one.params.lam))
+    assert np.isclose(float(ds.lam.sel(f107=200.0, altitude=400e3)), float(one.params.lam),
+                      rtol=5e-4)
 
 
 def test_bad_points_are_nan_with_status(tmp_path):
     text = """
-[system]
+[fixed]
 min_altitude = 150e3
+[atmosphere]
 [axes.altitude]
 values = [200e3, 300e3]
 """
@@ -209,9 +220,9 @@ values = [200e3, 300e3]
 
 BAD = [
     ("[systems]\n", "top level: unknown key(s) 'systems'"),
-    ("[system]\ndiameter = 1e-3\n", "[system]: unknown key(s) 'diameter'"),
-    ("[system]\nmass = -1.0\n", "[system]: mass = -1.0 kg"),
-    ("[system]\nmass = 'heavy'\n", "[system] mass: must be a finite number"),
+    ("[fixed]\ndiameter = 1e-3\n", "[fixed]: unknown key(s) 'diameter'"),
+    ("[fixed]\nmass = -1.0\n", "[fixed]: mass = -1.0 kg"),
+    ("[fixed]\nmass = 'heavy'\n", "[fixed] mass: must be a finite number"),
     ("[atmosphere]\npreset = 'solar-medium'\n", "[atmosphere] preset: unknown preset"),
     ("[atmosphere]\nmodel = 'jacchia'\n", "[atmosphere] model: unknown model 'jacchia'"),
     ("[atmosphere]\npreset = 'moderate'\nf107 = 100.0\n", "give preset or f107"),
@@ -224,6 +235,8 @@ BAD = [
 @pytest.mark.parametrize("table, match", BAD)
 def test_schema_errors_name_file_and_key(tmp_path, table, match):
     text = table + "[axes.altitude]\nvalues = [2e5]\n"
+    if "[atmosphere]" not in text:
+        text = "[atmosphere]\n" + text
     path, data = write(tmp_path, text)
     with pytest.raises(SweepFileError) as err:
         parse_spec(path, data)
@@ -240,7 +253,7 @@ BAD_AXES = [
     ("[axes.altitude]\nvalues = [2e5]\nstart = 1.0\n", "give values or start/stop/num"),
     ("[axes.preset]\nvalues = ['solar-min', 'quiet']\n", "unknown preset 'quiet'"),
     ("[axes.altitude]\nvalues = [-2e5]\n", "[axes.altitude]: altitude = -200000.0 m"),
-    ("[system]\nmass = 1.0\n[axes.mass]\nvalues = [2.0]\n", "[axes.mass]: mass is also fixed in [system]"),
+    ("[fixed]\nmass = 1.0\n[axes.mass]\nvalues = [2.0]\n", "[axes.mass]: mass is also fixed in [fixed]"),
     ("[axes.preset]\nvalues = ['moderate']\n[axes.f107]\nvalues = [100.0]\n", "a preset axis sets"),
     ("[axes.altitude]\nvalues = [2e5]\n[axes.mass]\nvalues = [2.0]\n[axes.cd]\nvalues = [2.0]\n",
      "3 axes; the plot shows at most 2"),
@@ -249,20 +262,20 @@ BAD_AXES = [
      "[stabilise] input: unknown input 'stiffness'"),
     ("[axes.altitude]\nvalues = [2e5]\n[stabilise]\ninput = 'ea'\nmin = 5.0\nmax = 2.0\n",
      "needs min < max"),
-    ("[system]\nyoungs_modulus = 1e10\n[axes.altitude]\nvalues = [2e5]\n[stabilise]\ninput = 'ea'\n"
+    ("[fixed]\nyoungs_modulus = 1e10\n[axes.altitude]\nvalues = [2e5]\n[stabilise]\ninput = 'ea'\n"
      "min = 1.0\nmax = 2.0\n", "[stabilise] input = 'ea'"),
-    ("[axes.altitude]\nvalues = [2e5]\n[plot]\npanels = ['stable', 'colour']\n", "unknown panel 'colour'"),
-    ("[axes.altitude]\nvalues = [2e5]\n[plot]\npanels = ['critical']\n", "needs a [stabilise] table"),
+    ("[axes.altitude]\nvalues = [2e5]\n[plot]\nrows = ['stable', 'colour']\n", "unknown row 'colour'"),
+    ("[axes.altitude]\nvalues = [2e5]\n[plot]\nrows = ['critical']\n", "needs a [stabilise] table"),
     ("[axes.altitude]\nvalues = [2e5]\n[plot]\nkind = 'map'\n", "a map needs two numeric axes"),
     ("[axes.altitude]\nvalues = [2e5]\n[plot]\nx = 'mass'\n", "[plot] x: must be a numeric axis"),
-    ("name = 'a/b'\n[system]\n[axes.altitude]\nvalues = [2e5]\n", "name: must be letters"),
+    ("name = 'a/b'\n[fixed]\n[axes.altitude]\nvalues = [2e5]\n", "name: must be letters"),
 ]
 
 
 @pytest.mark.parametrize("text, match", BAD_AXES)
 def test_axis_stabilise_plot_errors(tmp_path, text, match):
-    if "[system]" not in text and "[atmosphere]" not in text:
-        text = "[system]\n" + text
+    if "[atmosphere]" not in text:
+        text = "[atmosphere]\n" + text
     path, data = write(tmp_path, text)
     with pytest.raises(SweepFileError) as err:
         parse_spec(path, data)
@@ -293,7 +306,7 @@ def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
     ds = xr.open_dataset(tmp_path / "cli" / "small-map.nc")
     assert "tether_diameter_crit" in ds and ds.attrs["atmosphere_model"] == "exponential"
     assert ds.attrs["sweep_name"] == "small-map" and "[stabilise]" in ds.attrs["sweep_file_contents"]
-    bad, _ = write(tmp_path, "[system]\nmass = -3.0\n[axes.altitude]\nvalues = [2e5]\n", "bad.toml")
+    bad, _ = write(tmp_path, "[atmosphere]\n[fixed]\nmass = -3.0\n[axes.altitude]\nvalues = [2e5]\n", "bad.toml")
     assert main(["sweep", str(bad), "-o", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "mass = -3.0 kg" in err and "Traceback" not in err

@@ -86,6 +86,8 @@ from ._physics.operating_point import OperatingPoint as OperatingPoint  # noqa: 
 from ._physics.operating_point import Status as Status  # noqa: E402
 from ._physics.system import System as System  # noqa: E402
 from ._physics.critical import critical_input as critical_input  # noqa: E402
+from ._physics.critical import critical_value as critical_value  # noqa: E402
+from ._physics.inputs import SystemInputs as SystemInputs  # noqa: E402
 from ._physics.operating_point import operating_point as operating_point  # noqa: E402
 from ._physics.operating_point import params_from_system as params_from_system  # noqa: E402
 # --- end physical ---

@@ -96,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
             chunk_size=args.chunk_size,
             store=args.store,
             devices=args.devices,
+            inputs=spec.inputs,
         )
         print(f"{spec.name} (dry run, nothing computed beyond the probe)")
         print(plan.text())

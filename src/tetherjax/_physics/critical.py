@@ -101,3 +101,67 @@ def critical_input(
     found = (stable_a != stable_b) & valid_at_a & valid_at_b
     value = np.where(found, np.exp(0.5 * (a + b)), np.nan)
     return CriticalInput(value=value, stable_above=np.asarray(stable_b), found=found)
+
+
+def critical_value(
+    make_system: Callable[[Any], "System"],
+    atmosphere: "Atmosphere",
+    lo: float,
+    hi: float,
+    *,
+    steps: int = 60,
+) -> CriticalInput:
+    """:func:`critical_input` in pure JAX, for a traceable atmosphere (the tabulated
+    NRLMSIS, :meth:`~tetherjax.MSISAtmosphere.tabulate`, or the exponential model):
+    jit-able, vmappable and differentiable.
+
+    Bisection in log space on [lo, hi] for the change of the exact stability
+    (:func:`~tetherjax.is_stable`) with the operating point re-solved at every trial;
+    ``steps`` halvings (60: to round-off).  The derivative of the value with respect to
+    anything ``make_system`` or the atmosphere closes over comes from the implicit
+    function theorem on the Hurwitz determinant Δ3(y) = 0
+    (:func:`~tetherjax.boundary_function`, Eq. (19)'s exact form):
+    dy*/dθ = -(∂Δ3/∂θ)/(∂Δ3/∂y).  NaN and ``found`` False where the bracket holds no
+    change of stability with a steady state on both sides.
+    """
+    from .._stability.routh_hurwitz import boundary_function
+
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise ParameterError(f"the bracket [{lo!r}, {hi!r}] must satisfy 0 < lo < hi < inf")
+    shape = tuple(np.broadcast_shapes(make_system(jnp.float64(lo)).shape, atmosphere.shape))
+    a0 = jnp.full(shape, math.log(lo))
+    b0 = jnp.full(shape, math.log(hi))
+
+    def params(u):
+        op = operating_point(make_system(jnp.exp(u)), atmosphere)
+        return op.params, op.valid
+
+    def stable(u):
+        p, valid = params(u)
+        return is_stable(p) & valid
+
+    def delta3(u):
+        return boundary_function(params(u)[0])
+
+    stable_a = stable(jax.lax.stop_gradient(a0))
+    stable_b = stable(jax.lax.stop_gradient(b0))
+
+    def solve(_f, _guess):
+        def body(_, ab):
+            a, b = ab
+            mid = 0.5 * (a + b)
+            same = stable(mid) == stable_a
+            return jnp.where(same, mid, a), jnp.where(same, b, mid)
+
+        a, b = jax.lax.fori_loop(0, steps, body, (a0, b0))
+        return 0.5 * (a + b)
+
+    def tangent_solve(g, y):
+        slope = g(jnp.ones_like(y))
+        return y / jnp.where(slope != 0, slope, 1.0)
+
+    u = jax.lax.custom_root(delta3, a0, solve, tangent_solve)
+    edge = jax.lax.stop_gradient(u)
+    found = (stable_a != stable_b) & params(edge - 1e-9)[1] & params(edge + 1e-9)[1]
+    return CriticalInput(value=jnp.where(found, jnp.exp(u), jnp.nan), stable_above=stable_b,
+                         found=found)

@@ -3,7 +3,7 @@ piecewise-cubic (Hermite) interpolant that ``jit``, ``vmap`` and ``grad`` see th
 
 :meth:`MSISAtmosphere.tabulate <tetherjax.MSISAtmosphere.tabulate>` builds a
 :class:`TabulatedAtmosphere`.  The interpolant is interpax's cubic Hermite spline
-(``interpax.interp1d(method="cubic", fx=...)``) with the values f_i = ln ρ(h_i) and
+(``interpax.interp1d(method="cubic", fx=...)``, evaluated by :func:`_hermite`) with the values f_i = ln ρ(h_i) and
 slopes d_i = d ln ρ/dh at nodes h_i, and λ = -d ln ρ/dh is the derivative of that same
 interpolant, so λ is exactly the gradient of the density the table returns (the
 physical chain's derivatives are consistent).
@@ -24,8 +24,8 @@ Solar activity.  A table is made for each of a set of *cases* (activity levels, 
 other MSIS inputs: a sweep over presets gets one case per preset, exact at each), and
 optionally over a grid of F10.7 *levels* (``f107`` nodes, with the 81-day mean equal to
 the daily value, as the presets define activity levels; Ap fixed): a query between
-levels is a cubic (interpax ``"cubic"``) interpolation in F10.7 of the altitude
-interpolants, so ρ and λ are smooth, differentiable functions of F10.7 too.
+levels is a cubic (interpax's ``"cubic"``: C1, central-difference slopes) interpolation
+in F10.7 of the altitude interpolants, so ρ and λ are smooth, differentiable functions of F10.7 too.
 
 Tables are cached on disk (:func:`cache_folder`: beside the CLI's compilation cache),
 keyed by the SHA-256 of every input that changes them, written atomically
@@ -139,8 +139,6 @@ class TabulatedAtmosphere:
         """ρ (kg/m³) and λ = -d ln ρ/dh (1/m) at ``altitude`` (m, any shape broadcasting
         against ``case`` and ``f107``), from the interpolant; NaN and ``valid`` False
         outside :attr:`altitude_range` or on bad query fields."""
-        import interpax
-
         h = jnp.asarray(altitude, dtype=jnp.float64)
         shape = tuple(np.broadcast_shapes(h.shape, self.shape))
         lo, hi = self.altitude_range
@@ -153,8 +151,7 @@ class TabulatedAtmosphere:
         f = jnp.reshape(jnp.asarray(self.log_density, dtype=jnp.float64), (-1, n_h)).T
         fx = jnp.reshape(jnp.asarray(self.slope, dtype=jnp.float64), (-1, n_h)).T
         # Every case and level at once: (n_q, n_case * n_level); then pick and blend.
-        value = interpax.interp1d(hq, nodes, f, method="cubic", fx=fx)
-        deriv = interpax.interp1d(hq, nodes, f, method="cubic", fx=fx, derivative=1)
+        value, deriv = _hermite(hq, nodes, f, fx)
         case = jnp.clip(jnp.broadcast_to(jnp.asarray(self.case), shape).ravel(), 0, n_case - 1)
         value = jnp.reshape(value, (-1, n_case, n_level))
         deriv = jnp.reshape(deriv, (-1, n_case, n_level))
@@ -166,8 +163,11 @@ class TabulatedAtmosphere:
             fq = jnp.where(ok.ravel(), fq, levels[0])
 
             def blend(fi, v, d):
-                both = jnp.stack([v, d], axis=1)
-                out = interpax.interp1d(fi[None], levels, both, method="cubic")
+                # interpax's "cubic" (C1 local spline) across the levels: Hermite pieces
+                # with central-difference slopes, for the value and its altitude slope.
+                both = jnp.stack([v, d], axis=1)  # (n_level, 2)
+                slopes = jnp.gradient(both, levels, axis=0)
+                out, _ = _hermite(fi[None], levels, both, slopes)
                 return out[0, 0], out[0, 1]
 
             value, deriv = jax.vmap(blend)(fq, value, deriv)
@@ -193,6 +193,29 @@ class TabulatedAtmosphere:
         if self.inputs:
             out["atmosphere_table_cases"] = json.dumps([dict(c) for c in self.inputs])
         return out
+
+
+def _hermite(hq: jax.Array, nodes: jax.Array, f: jax.Array, fx: jax.Array):
+    """The cubic Hermite interpolant with values ``f`` and slopes ``fx`` at ``nodes``
+    (shape (n_h, k)) and its derivative, at the points ``hq`` (n_q,): (n_q, k) each.
+
+    This is interpax's ``interp1d(method="cubic", fx=fx)`` (the tests check it against
+    interpax to round-off), written out for two reasons: it is traced many times inside
+    the operating point's Newton loop and the critical-input bisection, where interpax's
+    general code made the compiled programs about twice as slow to build (1.5 s against
+    0.7 s for one call, shared 2-core machine); and interpax relies on implicit rank
+    promotion, which tetherjax's strict test configuration (as users may set) refuses."""
+    n = nodes.shape[0]
+    i = jnp.clip(jnp.searchsorted(nodes, hq, side="right", method="compare_all") - 1, 0, n - 2)
+    x0, x1 = nodes[i], nodes[i + 1]
+    width = (x1 - x0)[:, None]
+    u = ((hq - x0)[:, None]) / width
+    f0, f1, d0, d1 = f[i], f[i + 1], fx[i] * width, fx[i + 1] * width
+    u2 = u * u
+    u3 = u2 * u
+    value = (2 * u3 - 3 * u2 + 1) * f0 + (u3 - 2 * u2 + u) * d0 + (3 * u2 - 2 * u3) * f1 + (u3 - u2) * d1
+    slope = ((6 * u2 - 6 * u) * (f0 - f1) + (3 * u2 - 4 * u + 1) * d0 + (3 * u2 - 2 * u) * d1) / width
+    return value, slope
 
 
 # --------------------------------------------------------------------------- building

@@ -37,6 +37,7 @@ from .grid import (  # noqa: F401  (re-exported: the sweep's public catalogue)
     _check_axes,
     _check_chunk_size,
     _check_fixed,
+    _check_inputs,
     _check_quantities,
     _plan,
     _Plan,
@@ -61,6 +62,7 @@ def sweep(
     attrs: Mapping[str, Any] | None = None,
     devices: int | Sequence[Any] | None = None,
     store: str | os.PathLike[str] | None = None,
+    inputs: Any = None,
 ) -> "xr.Dataset":
     """Evaluate the stability kernels over the grid spanned by 1-D parameter axes.
 
@@ -89,6 +91,12 @@ def sweep(
             return the store opened lazily with :func:`xarray.open_zarr`.  In a
             multi-host run (``jax.distributed``) every process computes its share
             of the blocks into the same store.
+        inputs: an input map for physical axes, e.g.
+            ``tetherjax.SystemInputs(tetherjax.MSISAtmosphere.from_preset("solar-max"))``:
+            the axes and ``fixed`` are then System and atmosphere inputs
+            (:class:`tetherjax._physics.inputs.SystemInputs`), turned into the Note's
+            groups inside the jitted tiles; the operating point's quantities
+            (``sub_altitude``, ``lam``, ``rho_cds_m``, ``margin``, ...) are added.
 
     Returns:
         :class:`xarray.Dataset` with one dimension per axis (coordinates carry
@@ -108,9 +116,11 @@ def sweep(
         Global attributes record the fixed parameters (``fixed_<field>``, and
         ``fixed_parameters`` as text), the swept fields and the tetherjax version.
     """
-    axes = _check_axes(axes)
-    fixed_values = _check_fixed(fixed, axes)
-    wanted = _check_quantities(quantities)
+    axes, fixed_values, wanted, bound = _check_inputs(axes, fixed, quantities, inputs)
+    if bound is not None:
+        import json
+
+        attrs = {"inputs": json.dumps(bound.describe, sort_keys=True), **dict(attrs or {})}
     chunk = _check_chunk_size(chunk_size, wanted)
     spacing = dict(spacing or {})
     for n, value in spacing.items():
@@ -123,7 +133,7 @@ def sweep(
         from .store import sweep_to_store
 
         return sweep_to_store(
-            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices
+            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices, bound
         )
     from .sharding import process_info
 
@@ -132,8 +142,9 @@ def sweep(
             "a multi-host sweep (jax.process_count() > 1) needs store=PATH.zarr on a "
             "file system all hosts share: each process writes its own blocks there"
         )
-    plan = _plan(axes, wanted, chunk)
-    full_out, outer_out = _evaluate(plan, axes, fixed_values, quiet, devices)
+    plan = _plan(axes, wanted, chunk, bound)
+    aux = None if bound is None else bound.aux
+    full_out, outer_out = _evaluate(plan, axes, fixed_values, quiet, devices, aux)
     return _dataset(plan, axes, fixed_values, spacing, attrs, full_out, outer_out)
 
 
@@ -144,6 +155,7 @@ def _evaluate(
     fixed: dict[str, float],
     quiet: bool,
     devices: tuple[Any, ...] | None = None,
+    aux: Any = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Run the chunks and fill the host arrays: (points of the other axes, λ) for
     the per-point quantities, (points of the other axes,) for the λ-free ones.
@@ -151,9 +163,9 @@ def _evaluate(
     from .sharding import resolve_devices
 
     devices = resolve_devices(devices)
-    kernel = _Kernel(plan, fixed, devices)
+    kernel = _Kernel(plan, fixed, devices, aux)
     full_out, outer_out = _host_arrays(plan)
-    lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed["lam"]])
+    lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed.get("lam", 0.0)])
     placed = kernel.place([(tuple(axes[n] for n in plan.other), lam_axis)])
 
     tiling = plan.tiling

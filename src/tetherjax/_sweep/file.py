@@ -16,14 +16,13 @@
     quantity = "growth_rate"
 
 Every mistake is reported as a :class:`SweepFileError` naming the file, the key and
-what is allowed.  A file with a top-level ``[system]`` or ``[atmosphere]`` table
-describes a physical system rather than the Note's groups; it is handed whole to
-``tetherjax._physics.system_sweep`` (the physical front end).
+what is allowed.  A file with an ``[atmosphere]`` table sweeps physical inputs (System
+and atmosphere) instead of the Note's groups: :mod:`tetherjax._sweep.physical` parses
+its part of the schema, and it runs through the same engine with the input map
+:class:`tetherjax.SystemInputs`.
 """
 
 from __future__ import annotations
-
-import importlib
 
 import dataclasses
 import math
@@ -44,16 +43,15 @@ from .engine import QUANTITIES
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
 
-TOP_KEYS = ("name", "description", "quantities", "fixed", "axes", "plot")
+TOP_KEYS = ("name", "description", "quantities", "fixed", "axes", "plot", "atmosphere")
 AXIS_KEYS = ("start", "stop", "num", "spacing", "values")
 PLOT_KEYS = ("x", "y", "quantity", "slice", "panels")
 SPACINGS = ("linear", "log")
-DELEGATE_TABLES = ("system", "atmosphere")
+DELEGATE_TABLES = ("atmosphere",)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 
 
-class SweepFileError(ValueError):
-    """A sweep file that cannot be run; the message names the file and the key."""
+from .errors import SweepFileError  # noqa: E402  (the one SweepFileError, re-exported)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +78,10 @@ class SweepSpec:
     axes: dict[str, np.ndarray]
     spacing: dict[str, str]
     quantities: tuple[str, ...] | None
-    plot: PlotSpec
+    plot: Any  # PlotSpec; for a physical sweep its parsed file (tetherjax._sweep.physical.Spec)
+    inputs: Any = None  # the input map of a physical sweep (tetherjax.SystemInputs)
+    labels: dict[str, list[str]] = dataclasses.field(default_factory=dict)  # index axes
+    attrs: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def n_points(self) -> int:
@@ -117,7 +118,7 @@ def read_sweep_toml(path: str | Path) -> tuple[str, dict[str, Any]]:
 
 
 def is_system_sweep(data: Mapping[str, Any]) -> bool:
-    """True for files of the physical front end (a top-level [system] or [atmosphere])."""
+    """True for sweeps of physical inputs (a top-level [atmosphere] table)."""
     return any(key in data for key in DELEGATE_TABLES)
 
 
@@ -125,11 +126,6 @@ def load_sweep_file(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file of the Note's groups (see the module docstring)."""
     path = Path(path)
     text, data = read_sweep_toml(path)
-    if is_system_sweep(data):
-        raise SweepFileError(
-            f"{path}: has a [system] or [atmosphere] table: it is a physical-system sweep, "
-            "run by tetherjax._physics.system_sweep; use run_sweep_file() or `tetherjax sweep`"
-        )
     return parse_sweep(data, path, text)
 
 
@@ -336,6 +332,11 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
     """Validate parsed TOML ``data`` of a sweep file (``path`` for messages)."""
     path = Path(path)
     c = _Checker(path)
+    if "system" in data:
+        raise c.error("system", "the table of fixed physical inputs is [fixed] (one schema for "
+                      "every sweep); an [atmosphere] table makes a sweep physical")
+    if is_system_sweep(data):
+        return _parse_physical(data, path, text)
     c.keys(data, "", TOP_KEYS)
     if "name" not in data:
         raise c.error(
@@ -379,6 +380,43 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
     )
 
 
+def _parse_physical(data: Mapping[str, Any], path: Path, text: str) -> SweepSpec:
+    """A physical sweep file (:mod:`tetherjax._sweep.physical`) as a SweepSpec."""
+    from . import physical
+
+    spec = physical.parse_spec(path, dict(data))
+    axes = physical.engine_axes(spec)
+    spacing = {a.name: "log" for a in spec.axes
+               if a.name != "preset" and data["axes"][a.name].get("spacing") == "log"}
+    return SweepSpec(
+        name=spec.name, path=path, text=text, description=spec.description,
+        fixed=dict(spec.system), axes=axes, spacing=spacing, quantities=spec.quantities,
+        plot=spec, inputs=physical.engine_inputs(spec), labels=physical.labels(spec),
+        attrs=physical.attrs(spec),
+    )
+
+
+def label_axes(ds: "xr.Dataset", labels: Mapping[str, list[str]]) -> "xr.Dataset":
+    """Index axes (a preset axis) get their names as coordinate values."""
+    for name, names in labels.items():
+        if name in ds.dims:
+            ds = ds.assign_coords({name: (name, np.array(names), {"long_name": "solar-activity preset"})})
+    return ds
+
+
+def _draw(spec: SweepSpec, ds: "xr.Dataset", path: Path) -> None:
+    """The sweep's figure: the map of the Note's groups, or a physical sweep's figure."""
+    if spec.inputs is not None:
+        from .._output.system_plots import plot as plot_system
+
+        plot_system(spec.plot, label_axes(ds, spec.labels), path)
+        return
+    from .._output.maps import plot_map
+
+    plot = spec.plot
+    plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=path)
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -412,21 +450,14 @@ def run_sweep_file(
     text, beside the fixed parameters and the tetherjax version (see
     :func:`tetherjax.sweep`), so that a result file says how it was made.
     """
-    from .._output.maps import plot_map
     from .engine import sweep
 
     path = Path(path)
     out_dir = Path(out_dir)
     text, data = read_sweep_toml(path)
-    if is_system_sweep(data):
-        if store is not None or devices is not None:
-            raise SweepFileError(
-                f"{path}: a physical-system sweep ([system] or [atmosphere]) runs in memory "
-                "on one device; --store and --devices are for sweeps of the Note's groups"
-            )
-        return _run_system_sweep(path, data, out_dir, quiet)
     spec = parse_sweep(data, path, text)
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}
+    attrs.update(spec.attrs)
     if spec.description:
         attrs["description"] = spec.description
     from .sharding import process_info, resolve_devices
@@ -447,6 +478,7 @@ def run_sweep_file(
         attrs=attrs,
         devices=devices,
         store=store,
+        inputs=spec.inputs,
     )
     seconds = time.perf_counter() - start
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -459,41 +491,17 @@ def run_sweep_file(
             # Several processes of a multi-host run may see the store complete:
             # each draws into its own file and renames it into place.
             tmp = out_dir / f".{spec.name}.{os.getpid()}.png"
-            plot = spec.plot
-            plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=tmp)
+            _draw(spec, ds, tmp)
             os.replace(tmp, png_path)
         else:
             png_path = None  # other processes' blocks are still missing
         computed = points_done_by(store, *process_info()) - before
         return SweepRun(ds, Path(store), png_path, seconds, Path(store), n_devices, computed)
+    ds = label_axes(ds, spec.labels)
     nc_path = write_netcdf(ds, out_dir / f"{spec.name}.nc")
     png_path = out_dir / f"{spec.name}.png"
-    plot = spec.plot
-    plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
+    _draw(spec, ds, png_path)
     return SweepRun(ds, nc_path, png_path, seconds, None, n_devices)
-
-
-def _run_system_sweep(path: Path, data: dict[str, Any], out_dir: Path, quiet: bool) -> SweepRun:
-    """Hand a physical-system sweep file to the physical front end (issue 7), which
-    returns ``(dataset, png_path)``; the NetCDF file is written here."""
-    try:
-        # Through sys.modules (not the package attribute), so the module can be swapped.
-        _system_sweep = importlib.import_module("tetherjax._physics.system_sweep")
-    except ModuleNotFoundError as exc:
-        if exc.name != "tetherjax._physics.system_sweep":
-            raise
-        raise SweepFileError(
-            f"{path}: a [system] or [atmosphere] table makes this a physical-system sweep, which "
-            "needs tetherjax._physics.system_sweep (the physical front end); this installation lacks it"
-        ) from None
-    out_dir.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    ds, png = _system_sweep.run_sweep_file(path, data, out_dir, quiet)
-    seconds = time.perf_counter() - start
-    name = data.get("name")
-    name = name if isinstance(name, str) and NAME_PATTERN.fullmatch(name) else path.stem
-    nc_path = write_netcdf(ds, out_dir / f"{name}.nc")
-    return SweepRun(ds, nc_path, None if png is None else Path(png), seconds)
 
 
 def summary(run: SweepRun, name: str | None = None) -> str:

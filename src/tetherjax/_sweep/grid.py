@@ -116,12 +116,14 @@ def _tiling(n_outer: int, n_lam: int, chunk: int) -> _Tiling:
 # --------------------------------------------------------------------------- inputs
 
 
-def _check_axes(axes: Mapping[str, Any]) -> dict[str, np.ndarray]:
+def _check_axes(axes: Mapping[str, Any], physical: bool = False) -> dict[str, np.ndarray]:
+    """1-D float axes; their names are Params fields unless ``physical`` (an input map
+    checks them)."""
     if not isinstance(axes, Mapping) or not axes:
         raise ValueError("axes must be a non-empty mapping {field name: 1-D array}")
     out: dict[str, np.ndarray] = {}
     for name, values in axes.items():
-        if name not in FIELDS:
+        if not physical and name not in FIELDS:
             raise ValueError(f"axis {name!r} is not a Params field; fields are {', '.join(FIELDS)}")
         try:
             array = np.asarray(values, dtype=np.float64)
@@ -164,15 +166,18 @@ def _check_fixed(fixed: Mapping[str, Any] | None, swept: Iterable[str]) -> dict[
     return values
 
 
-def _check_quantities(quantities: Iterable[str] | str | None) -> frozenset[str]:
+def _check_quantities(
+    quantities: Iterable[str] | str | None,
+    catalogue: Mapping[str, Any] = QUANTITY_META,
+) -> frozenset[str]:
     if quantities is None:
-        return frozenset(QUANTITIES)
+        return frozenset(catalogue)
     if isinstance(quantities, str):
         quantities = [quantities]
     chosen = set()
     for q in quantities:
-        if q not in QUANTITY_META:
-            raise ValueError(f"unknown quantity {q!r}; quantities are {', '.join(QUANTITIES)}")
+        if q not in catalogue:
+            raise ValueError(f"unknown quantity {q!r}; quantities are {', '.join(catalogue)}")
         chosen.add(q)
     return frozenset(chosen | {"valid"})
 
@@ -218,20 +223,76 @@ class _Plan(NamedTuple):
     full_names: tuple[str, ...]  # stored per grid point
     outer_names: tuple[str, ...]  # stored per point of the other axes (λ-free)
     tiling: _Tiling
+    # The input map (None: the axes are Params fields, the identity) and what it adds:
+    # the quantities' and the axes' (units, long name).
+    input_map: Any = None
+    meta: Mapping[str, tuple[str | None, str]] = QUANTITY_META
+    axis_meta: Mapping[str, tuple[str, str]] | None = None
+
+    def axis_units(self, name: str) -> tuple[str, str]:
+        """(units, long name) of an axis."""
+        if self.axis_meta is not None:
+            return self.axis_meta[name]
+        return UNITS[name], LONG_NAMES[name]
 
 
-def _plan(axes: dict[str, np.ndarray], wanted: frozenset[str], chunk: int) -> _Plan:
+def _plan(
+    axes: dict[str, np.ndarray],
+    wanted: frozenset[str],
+    chunk: int,
+    inputs: Any = None,
+) -> _Plan:
+    """The plan of a sweep; ``inputs`` (:class:`_Inputs`) for a sweep through an input
+    map (:mod:`tetherjax._physics.inputs`), None for the identity."""
     names = tuple(axes)
     lam_swept = "lam" in axes
     other = tuple(n for n in names if n != "lam")
     other_shape = tuple(axes[n].size for n in other)
     n_outer = math.prod(other_shape)
     n_lam = axes["lam"].size if lam_swept else 1
-    chosen = [q for q in QUANTITIES if q in wanted]
+    if inputs is None:
+        input_map, meta, axis_meta = None, QUANTITY_META, None
+    else:
+        input_map, meta, axis_meta = inputs.map, inputs.meta, inputs.axis_meta
+    chosen = [q for q in meta if q in wanted]
     full_names = tuple(q for q in chosen if q not in LAMBDA_FREE or not lam_swept)
     outer_names = tuple(q for q in chosen if q in LAMBDA_FREE and lam_swept)
     tiling = _tiling(n_outer, n_lam, chunk)
     return _Plan(
-        names, other, other_shape, lam_swept, n_outer, n_lam, wanted, full_names, outer_names, tiling
+        names, other, other_shape, lam_swept, n_outer, n_lam, wanted, full_names, outer_names,
+        tiling, input_map, meta, axis_meta,
     )
 
+
+
+class _Inputs(NamedTuple):
+    """A sweep's input map, bound to its axes: the static map, the quantities it adds to
+    the core's, (units, long name) of every input, its traced data and a description."""
+
+    map: Any
+    meta: Mapping[str, tuple[str | None, str]]
+    axis_meta: Mapping[str, tuple[str, str]]
+    aux: Any
+    describe: dict[str, Any]
+
+
+def _check_inputs(
+    axes: Mapping[str, Any],
+    fixed: Mapping[str, Any] | None,
+    quantities: Iterable[str] | str | None,
+    inputs: Any = None,
+) -> tuple[dict[str, np.ndarray], dict[str, float], frozenset[str], _Inputs | None]:
+    """Check a sweep's arguments.  Without ``inputs`` the axes and fixed values are
+    Params fields (the identity map); with it, the inputs object checks them and binds
+    its map to the axes (e.g. :class:`tetherjax._physics.inputs.SystemInputs`)."""
+    if inputs is None:
+        checked = _check_axes(axes)
+        return checked, _check_fixed(fixed, checked), _check_quantities(quantities), None
+    checked = _check_axes(axes, physical=True)
+    fixed_values = inputs.check(checked, dict(fixed or {}))
+    bound = inputs.bind(checked)
+    meta = dict(QUANTITY_META) | bound.quantities()
+    axis_meta = {n: inputs.axis_meta(n) for n in inputs.names()}
+    wanted = _check_quantities(quantities, meta)
+    return checked, fixed_values, wanted, _Inputs(bound, meta, axis_meta, inputs.aux(bound),
+                                                  inputs.describe())

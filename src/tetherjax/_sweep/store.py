@@ -50,12 +50,9 @@ import numpy as np
 from .._model.params import LONG_NAMES, UNITS
 from .grid import (
     _MODE_FIELDS,
-    QUANTITIES,
     QUANTITY_META,
-    _check_axes,
     _check_chunk_size,
-    _check_fixed,
-    _check_quantities,
+    _check_inputs,
     _plan,
     infer_spacing,
 )
@@ -90,11 +87,14 @@ def _digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _spec(axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str]) -> dict:
-    """The sweep's specification as JSON-able data (axis values by their hash)."""
+def _spec(
+    axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str], inputs=None
+) -> dict:
+    """The sweep's specification as JSON-able data (axis values by their hash; with an
+    input map, its description: the atmosphere model, its inputs, the critical input)."""
     from .. import __version__
 
-    return {
+    spec = {
         "format": STORE_FORMAT,
         "tetherjax_version": __version__,
         "dims": list(axes),
@@ -106,6 +106,9 @@ def _spec(axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozense
         "fixed": {n: v for n, v in sorted(fixed.items()) if n not in axes},
         "quantities": sorted(wanted),
     }
+    if inputs is not None:
+        spec["inputs"] = json.loads(json.dumps(inputs.describe, sort_keys=True))
+    return spec
 
 
 def fingerprint(spec: dict) -> str:
@@ -191,10 +194,16 @@ def _create(
     names_outer: tuple[str, ...],
     blocks: _Blocks,
     attrs: dict[str, Any],
+    plan=None,
 ) -> None:
     """Create the empty store (Zarr format 2, consolidated metadata) in
     ``PATH.creating``, then rename it to PATH: a killed creation leaves no store."""
     zarr = _import_zarr()
+    meta = QUANTITY_META if plan is None else plan.meta
+
+    def units_of(n: str) -> tuple[str, str]:
+        return (UNITS[n], LONG_NAMES[n]) if plan is None else plan.axis_units(n)
+
     tmp = path.with_name(path.name + ".creating")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -202,7 +211,7 @@ def _create(
     for n, values in axes.items():
         coord = group.create_array(
             n, shape=values.shape, chunks=values.shape, dtype="f8", fill_value=None,
-            attributes={"_ARRAY_DIMENSIONS": [n], "units": UNITS[n], "long_name": LONG_NAMES[n],
+            attributes={"_ARRAY_DIMENSIONS": [n], "units": units_of(n)[0], "long_name": units_of(n)[1],
                         "spacing": spacing.get(n) or infer_spacing(values)},
         )
         coord[:] = values
@@ -210,7 +219,7 @@ def _create(
     other = tuple(n for n in names if n != "lam")
     for q in names_full + names_outer:
         dims = names if q in names_full else other
-        units, long_name = QUANTITY_META[q]
+        units, long_name = meta[q]
         shape = tuple(blocks.sizes[names.index(d)] for d in dims)
         chunks = tuple(blocks.block[names.index(d)] for d in dims)
         boolean = units is None
@@ -347,12 +356,12 @@ def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out)
     return counts
 
 
-def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_Blocks, dict]:
+def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None) -> tuple[_Blocks, dict]:
     """Open (checking its fingerprint) or create the store; returns its blocks."""
     from .sharding import process_info
 
     index, _ = process_info()
-    spec = _spec(axes, fixed, wanted)
+    spec = _spec(axes, fixed, wanted, inputs)
     fp = fingerprint(spec)
     names = tuple(axes)
     sizes = tuple(a.size for a in axes.values())
@@ -365,7 +374,7 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
     if path.exists():
         return _Blocks(names, sizes, _open_existing(path, spec, fp)), spec
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
-    plan = _plan(axes, wanted, chunk)
+    plan = _plan(axes, wanted, chunk, inputs)
     from .tiles import _dataset
 
     # The global attributes of an in-memory sweep, plus the store's own.
@@ -376,7 +385,7 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
         "tetherjax_block_shape": list(blocks.block),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    _create(path, axes, spacing, plan.full_names, plan.outer_names, blocks, store_attrs)
+    _create(path, axes, spacing, plan.full_names, plan.outer_names, blocks, store_attrs, plan)
     return blocks, spec
 
 
@@ -390,6 +399,7 @@ def sweep_to_store(
     attrs: Mapping[str, Any] | None,
     quiet: bool,
     devices: int | Sequence[Any] | None,
+    inputs=None,
 ) -> "xr.Dataset":
     """The body of ``tetherjax.sweep(..., store=PATH)`` (checked arguments): compute
     this process's unmarked blocks into the store, return it opened lazily."""
@@ -399,7 +409,7 @@ def sweep_to_store(
 
     path = Path(store)
     zarr = _import_zarr()
-    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}))
+    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}), inputs)
     index, count = process_info()
     done = _done(path)
     mine = [i for i in range(blocks.n) if i % count == index]
@@ -408,8 +418,8 @@ def sweep_to_store(
         devices = resolve_devices(devices)
         block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
         # One kernel call computes a whole block: m = every tile of the block.
-        plan = _plan(block_axes, wanted, 1 << 62)
-        kernel = _Kernel(plan, fixed, devices)
+        plan = _plan(block_axes, wanted, 1 << 62, inputs)
+        kernel = _Kernel(plan, fixed, devices, None if inputs is None else inputs.aux)
         group = zarr.open_group(str(path), mode="r+")
         arrays = {q: group[q] for q in plan.full_names + plan.outer_names}
         steps = [todo[i : i + kernel.n] for i in range(0, len(todo), kernel.n)]
@@ -452,7 +462,7 @@ def _probe_write(axes: dict[str, np.ndarray], plan, block: tuple[int, ...], host
     blocks = _Blocks(tuple(axes), tuple(a.size for a in axes.values()), block)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "probe.zarr"
-        _create(path, axes, {}, plan.full_names, plan.outer_names, blocks, {})
+        _create(path, axes, {}, plan.full_names, plan.outer_names, blocks, {}, plan)
         group = zarr.open_group(str(path), mode="r+")
         arrays = {q: group[q] for q in plan.full_names + plan.outer_names}
         start = time.perf_counter()
@@ -516,6 +526,7 @@ def dry_run(
     store: str | os.PathLike[str] | None = None,
     devices: int | Sequence[Any] | None = None,
     probe: bool = True,
+    inputs=None,
 ) -> DryRun:
     """Size a sweep without computing it: grid, chunking, devices, memory, and the
     time from a timed probe unless ``probe`` is False: one step of the compiled
@@ -524,9 +535,7 @@ def dry_run(
     is estimated from :data:`RUNTIME_MIB` and :data:`XLA_BYTES_PER_POINT`."""
     from .sharding import process_info, resolve_devices
 
-    axes = _check_axes(axes)
-    fixed_values = _check_fixed(fixed, axes)
-    wanted = _check_quantities(quantities)
+    axes, fixed_values, wanted, bound = _check_inputs(axes, fixed, quantities, inputs)
     chunk = _check_chunk_size(chunk_size, wanted)
     devices = resolve_devices(devices)
     _, n_proc = process_info()
@@ -536,19 +545,20 @@ def dry_run(
     done = 0
     block = block_shape(sizes, chunk)
     if path is not None and path.exists():
-        block = _open_existing(path, _spec(axes, fixed_values, wanted), fingerprint(_spec(axes, fixed_values, wanted)))
+        spec = _spec(axes, fixed_values, wanted, bound)
+        block = _open_existing(path, spec, fingerprint(spec))
         done = len(_done(path))
     if path is not None:
         blocks = _Blocks(tuple(axes), sizes, block)
         n_chunks, chunk_points = blocks.n, math.prod(block)
-        plan = _plan({n: np.empty(b) for n, b in zip(axes, block)}, wanted, 1 << 62)
+        plan = _plan({n: np.empty(b) for n, b in zip(axes, block)}, wanted, 1 << 62, bound)
     else:
-        plan = _plan(axes, wanted, chunk)
+        plan = _plan(axes, wanted, chunk, bound)
         t = plan.tiling
         n_chunks = -(-t.n_tiles // t.m)
         chunk_points = t.m * t.t_k * t.t_l
-    full = _plan(axes, wanted, chunk)
-    item = {q: (1 if QUANTITY_META[q][0] is None else 8) for q in QUANTITIES}
+    full = _plan(axes, wanted, chunk, bound)
+    item = {q: (1 if full.meta[q][0] is None else 8) for q in full.meta}
     lam_size = axes["lam"].size if "lam" in axes else 1
     result_bytes = sum(item[q] for q in full.full_names) * n_points + sum(
         item[q] for q in full.outer_names
@@ -561,14 +571,14 @@ def dry_run(
         working += result_bytes
     rate = seconds = None
     if probe:
-        kernel = _Kernel(plan, fixed_values, devices)
+        kernel = _Kernel(plan, fixed_values, devices, None if bound is None else bound.aux)
         if path is not None:
             placed = kernel.place(
                 [_block_axes(_Blocks(tuple(axes), sizes, block), plan, axes, fixed_values.get("lam", 0.0), 0)]
                 * kernel.n
             )
         else:
-            lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed_values["lam"]])
+            lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed_values.get("lam", 0.0)])
             placed = kernel.place([(tuple(axes[n] for n in plan.other), lam_axis)])
         firsts = [0] * kernel.n
         import jax
@@ -584,7 +594,7 @@ def dry_run(
         seconds = remaining / rate / n_proc
     return DryRun(
         dict(zip(axes, sizes)), n_points, chunk_points, n_chunks, len(devices), n_proc,
-        tuple(q for q in QUANTITIES if q in wanted), int(result_bytes), working, rate,
+        tuple(q for q in full.meta if q in wanted), int(result_bytes), working, rate,
         seconds, path, done,
     )
 

@@ -18,28 +18,31 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._equilibrium.steady_state import equilibrium
-from .._model.params import LONG_NAMES, UNITS, Params
+from .._model.params import Params
 from .._spectrum.quartic import least_stable_mode
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
-from .grid import _EQUILIBRIUM_FIELDS, _MODE_FIELDS, QUANTITIES, QUANTITY_META, _Plan, _Tiling, infer_spacing
+from .grid import _EQUILIBRIUM_FIELDS, _MODE_FIELDS, _Plan, _Tiling, infer_spacing
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
 
 @functools.partial(
-    jax.jit, static_argnames=("other", "other_shape", "tiling", "wanted", "lam_swept")
+    jax.jit,
+    static_argnames=("other", "other_shape", "tiling", "wanted", "lam_swept", "input_map"),
 )
 def _sweep_chunk(
     first_tile: jax.Array,
     other_axes: tuple[jax.Array, ...],
     lam_axis: jax.Array,
     fixed: dict[str, jax.Array],
+    aux: Any = None,
     *,
     other: tuple[str, ...],
     other_shape: tuple[int, ...],
     tiling: _Tiling,
     wanted: frozenset[str],
     lam_swept: bool,
+    input_map: Any = None,
 ):
     """One chunk of a sweep: tiles ``first_tile .. first_tile + m - 1``.
 
@@ -49,6 +52,11 @@ def _sweep_chunk(
     ``(full, outer, lam_ok)``: arrays of shape (m, T_k, T_l) for the λ-dependent
     quantities, (m, T_k) for the λ-free ones (and the λ-free part of ``valid``), and
     the λ part of ``valid``, (m, T_l).
+
+    With an ``input_map`` (hashable, static; ``aux`` its traced data) the gathered
+    columns are physical inputs, and ``input_map(columns, aux)`` returns the Params at
+    each point, a validity flag and its own quantities
+    (:class:`tetherjax._physics.inputs.InputMap`); λ is then per point (T_l = 1).
     """
     m, t_k, t_l, n_tl = tiling.m, tiling.t_k, tiling.t_l, tiling.n_tl
     n_outer = math.prod(other_shape)
@@ -61,9 +69,15 @@ def _sweep_chunk(
         column[name] = jnp.broadcast_to(value, (m, t_k, 1))
     lam_index = jnp.minimum(tile_l[:, None] * t_l + jnp.arange(t_l)[None, :], lam_axis.shape[0] - 1)
     lam = lam_axis[lam_index][:, None, :]  # (m, 1, T_l)
-    # Over a λ axis the λ-free kernels run at λ = 0 (they ignore λ, and the steady
-    # state's existence does not depend on it); otherwise at the fixed λ (T_l = 1).
-    p_outer = Params(**column, lam=jnp.zeros((m, t_k, 1)) if lam_swept else lam)
+    extra: dict[str, jax.Array] = {}
+    if input_map is None:
+        # Over a λ axis the λ-free kernels run at λ = 0 (they ignore λ, and the steady
+        # state's existence does not depend on it); otherwise at the fixed λ (T_l = 1).
+        p_outer = Params(**column, lam=jnp.zeros((m, t_k, 1)) if lam_swept else lam)
+        mapped_ok = jnp.ones((m, t_k, 1), dtype=bool)
+    else:
+        p_outer, mapped_ok, extra = input_map(column, aux)
+        lam = p_outer.lam  # (m, T_k, 1): the map's λ at each point
     form = lambda_form(p_outer)
 
     full: dict[str, jax.Array] = {}
@@ -77,7 +91,10 @@ def _sweep_chunk(
 
     outer: dict[str, jax.Array] = {}
     eq = equilibrium(p_outer)
-    outer["valid"] = eq.valid[..., 0]
+    outer["valid"] = (eq.valid & mapped_ok)[..., 0]
+    for name, value in extra.items():
+        if name in wanted:
+            outer[name] = value[..., 0]
     for name in _EQUILIBRIUM_FIELDS:
         if name in wanted:
             outer[name] = getattr(eq, name)[..., 0]
@@ -86,7 +103,10 @@ def _sweep_chunk(
     if "lambda_crit_approx" in wanted:
         outer["lambda_crit_approx"] = lambda_crit_approx(p_outer)[..., 0]
     # λ's own condition of `inputs_valid`; the rest of `valid` is the steady state's.
-    lam_ok = (jnp.isfinite(lam) & (lam >= 0))[:, 0, :]
+    if input_map is None:
+        lam_ok = (jnp.isfinite(lam) & (lam >= 0))[:, 0, :]
+    else:
+        lam_ok = jnp.ones((m, t_l), dtype=bool)
     return full, outer, lam_ok
 
 
@@ -101,7 +121,9 @@ class _Kernel:
     Each device may have its own axes (a store sweep hands each device another block
     of the grid) or share the same (an in-memory sweep hands them other tiles)."""
 
-    def __init__(self, plan: "_Plan", fixed: dict[str, float], devices: tuple[Any, ...]) -> None:
+    def __init__(
+        self, plan: "_Plan", fixed: dict[str, float], devices: tuple[Any, ...], aux: Any = None
+    ) -> None:
         from . import sharding as _sharding
 
         self.plan = plan
@@ -113,14 +135,20 @@ class _Kernel:
             tiling=plan.tiling,
             wanted=frozenset(plan.wanted - {"valid"}),
             lam_swept=plan.lam_swept,
+            input_map=plan.input_map,
         )
-        fixed = {n: v for n, v in fixed.items() if n != "lam"}
+        fixed = {n: v for n, v in fixed.items() if n != "lam" or plan.input_map is not None}
         if self.n == 1:
             self.fixed = {n: jnp.float64(v) for n, v in fixed.items()}
+            self.aux = jax.tree.map(jnp.asarray, aux)
         else:
             self.mesh = _sharding.mesh(devices)
             self.fn = _sharded_chunk(devices, **self.static)
             self.fixed = {n: _sharding.stacked(self.mesh, np.full(self.n, v)) for n, v in fixed.items()}
+            # The input map's data (the atmosphere table), one copy per device.
+            self.aux = jax.tree.map(
+                lambda a: _sharding.stacked(self.mesh, np.stack([np.asarray(a)] * self.n)), aux
+            )
 
     def place(self, axes: list[tuple[tuple[np.ndarray, ...], np.ndarray]]):
         """Put the axes ``[(other axes, λ axis)]`` (one entry per device, or one for
@@ -141,9 +169,9 @@ class _Kernel:
         """Dispatch (asynchronously) chunks starting at tiles ``firsts`` (D of them)."""
         other_axes, lam_axis = placed
         if self.n == 1:
-            return _sweep_chunk(firsts[0], other_axes, lam_axis, self.fixed, **self.static)
+            return _sweep_chunk(firsts[0], other_axes, lam_axis, self.fixed, self.aux, **self.static)
         firsts_d = np.asarray(firsts, dtype=np.int64)
-        return self.fn(firsts_d, other_axes, lam_axis, self.fixed)
+        return self.fn(firsts_d, other_axes, lam_axis, self.fixed, self.aux)
 
     def fetch(self, result) -> list[tuple[dict, dict, np.ndarray]]:
         """The host copy of a step's results, one ``(full, outer, lam_ok)`` per device."""
@@ -157,13 +185,13 @@ class _Kernel:
 def _sharded_chunk(devices: tuple[Any, ...], **static: Any):
     from .sharding import per_device
 
-    return per_device(functools.partial(_sweep_chunk, **static), devices, 4)
+    return per_device(functools.partial(_sweep_chunk, **static), devices, 5)
 
 
 def _host_arrays(plan: "_Plan") -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Empty host arrays for a plan's results: (points of the other axes, λ) for the
     per-point quantities, (points of the other axes,) for the λ-free ones."""
-    dtype = {q: (np.bool_ if QUANTITY_META[q][0] is None else np.float64) for q in QUANTITIES}
+    dtype = {q: (np.bool_ if plan.meta[q][0] is None else np.float64) for q in plan.meta}
     full_out = {q: np.empty((plan.n_outer, plan.n_lam), dtype[q]) for q in plan.full_names}
     outer_out = {q: np.empty(plan.n_outer, dtype[q]) for q in plan.outer_names}
     return full_out, outer_out
@@ -260,18 +288,18 @@ def _dataset(
     coords = {}
     for n in names:
         attrs_n = {
-            "units": UNITS[n],
-            "long_name": LONG_NAMES[n],
+            "units": plan.axis_units(n)[0],
+            "long_name": plan.axis_units(n)[1],
             "spacing": spacing.get(n) or infer_spacing(axes[n]),
         }
         coords[n] = (n, axes[n], attrs_n)
 
     def var_attrs(q: str) -> dict[str, str]:
-        units, long_name = QUANTITY_META[q]
+        units, long_name = plan.meta[q]
         return {"long_name": long_name} | ({} if units is None else {"units": units})
 
     data_vars = {}
-    for q in QUANTITIES:
+    for q in plan.meta:
         if q in full_out:
             data_vars[q] = (names, full_array(q), var_attrs(q))
         elif q in outer_out:
@@ -287,7 +315,9 @@ def _dataset(
         ),
         "tetherjax_version": __version__,
         "swept": " ".join(names),
-        "fixed_parameters": "; ".join(f"{n} = {v:.10g} {UNITS[n]}" for n, v in fixed_only.items()),
+        "fixed_parameters": "; ".join(
+            f"{n} = {v:.10g} {plan.axis_units(n)[0]}" for n, v in fixed_only.items()
+        ),
     }
     for n, v in fixed_only.items():
         ds_attrs[f"fixed_{n}"] = v
