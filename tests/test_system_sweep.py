@@ -275,7 +275,7 @@ BAD_AXES = [
 @pytest.mark.parametrize("text, match", BAD_AXES)
 def test_axis_stabilise_plot_errors(tmp_path, text, match):
     if "[atmosphere]" not in text:
-        text = "[atmosphere]\n" + text
+        text = text + "\n[atmosphere]\n"
     path, data = write(tmp_path, text)
     with pytest.raises(SweepFileError) as err:
         parse_spec(path, data)
@@ -310,3 +310,42 @@ def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
     assert main(["sweep", str(bad), "-o", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "mass = -3.0 kg" in err and "Traceback" not in err
+
+
+def test_physical_sweep_store_dry_run_and_resume_after_a_kill(tmp_path, monkeypatch):
+    """A physical sweep through the one engine: --dry-run sizes it, --store writes it
+    block by block, and a run killed after two blocks resumes to the same store as an
+    uninterrupted run (bit for bit), which equals the in-memory sweep."""
+    import tetherjax._sweep.store as store_module
+    from tetherjax._sweep.file import load_sweep_file
+
+    text = SMALL_MAP.split("[stabilise]")[0]  # the engine path; the critical input is above
+    path, _ = write(tmp_path, text, "small-map.toml")
+    spec = load_sweep_file(path)
+    plan = tj.dry_run(spec.axes, spec.fixed, spec.quantities, chunk_size=4, store=tmp_path / "d.zarr",
+                      inputs=spec.inputs)
+    assert plan.n_points == 12 and plan.n_chunks == 4 and plan.seconds > 0
+    memory = _run_file(path, tmp_path / "mem", quiet=True).dataset
+    whole = _run_file(path, tmp_path / "a", quiet=True, store=tmp_path / "a.zarr",
+                      chunk_size=4).dataset
+    original = store_module._mark_done
+    calls = []
+
+    def killed_after_two(folder, index, counts):
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        calls.append(index)
+        original(folder, index, counts)
+
+    monkeypatch.setattr(store_module, "_mark_done", killed_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        _run_file(path, tmp_path / "b", quiet=True, store=tmp_path / "b.zarr", chunk_size=4)
+    monkeypatch.setattr(store_module, "_mark_done", original)
+    assert tj.store_status(tmp_path / "b.zarr").n_done == 2
+    run = _run_file(path, tmp_path / "b", quiet=True, store=tmp_path / "b.zarr", chunk_size=4)
+    assert run.points_computed == 4 and tj.store_status(tmp_path / "b.zarr").complete
+    resumed = run.dataset
+    for name in whole.data_vars:
+        np.testing.assert_array_equal(resumed[name].values, whole[name].values, err_msg=name)
+        np.testing.assert_array_equal(whole[name].values, memory[name].values, err_msg=name)
+    assert (tmp_path / "b" / "small-map.png").exists()

@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "tetherjax._cli.boundary",  # boundary
     "tetherjax._cli.sweep",  # sweep
     "tetherjax._cli.simulate",  # simulate
+    "tetherjax._cli.system",  # system
 )
 
 

@@ -44,6 +44,10 @@ PHYSICAL_META: dict[str, tuple[str | None, str]] = {
     "lam": ("1/m", "density gradient λ = -d ln ρ/dh at the subsatellite"),
     "ea_m": ("N/kg", "tether stiffness per subsatellite mass EA/m"),
     "rho_cds_m": ("1/m", "drag parameter ρ_s C_D S/m"),
+    "radius": ("m", "orbit radius R"),
+    "omega": ("1/s", "orbital rate ω"),
+    "omega_earth": ("1/s", "rotation rate Ω of the Earth and its atmosphere"),
+    "l0": ("m", "unstretched tether length l0"),
     "sub_altitude": ("m", "subsatellite steady-state altitude h_s"),
     "density": ("kg/m³", "density ρ_s at the subsatellite"),
     "status": ("1", "operating-point status: "
@@ -93,8 +97,9 @@ class InputMap:
                 **{k: column[k] for k in EXPONENTIAL_AXES if k in column})
         case = jnp.zeros(jnp.shape(next(iter(column.values()))), dtype=jnp.int32)
         for name, values in self.atmosphere_axes:
-            known = jnp.asarray(values, dtype=jnp.float64)
-            index = jnp.argmin(jnp.abs(column[name][..., None] - known), axis=-1)
+            value = column[name][..., None]
+            known = jnp.asarray(values, dtype=jnp.float64).reshape((1,) * (value.ndim - 1) + (-1,))
+            index = jnp.argmin(jnp.abs(value - known), axis=-1)
             case = case * len(values) + index.astype(jnp.int32)
         return aux.replace(case=case)
 
@@ -110,7 +115,8 @@ class InputMap:
         op = operating_point(System.note(**system_kw), atmosphere)
         p = op.params
         extra = {
-            "lam": p.lam, "ea_m": p.ea_m, "rho_cds_m": p.rho_cds_m,
+            "lam": p.lam, "ea_m": p.ea_m, "rho_cds_m": p.rho_cds_m, "radius": p.radius,
+            "omega": p.omega, "omega_earth": p.omega_earth, "l0": p.l0,
             "sub_altitude": op.sub_altitude, "density": op.density,
             "status": op.status.astype(jnp.float64),
             "margin": lambda_crit(p) - p.lam,
