@@ -94,29 +94,52 @@ def _plot_lines(Figure, spec: Spec, ds):
                        gridspec_kw={"height_ratios": heights})[:, 0]
     series = _hue_series(spec, ds)
     colors = [f"C{i}" for i in range(len(series))]
+    # Series often coincide (low down, every activity level gives the same λ* and
+    # altitude): decreasing widths and their own markers keep every one visible.
+    n = len(series)
+    styles = [dict(lw=1.2 + 2.4 * (n - 1 - k) / max(n - 1, 1), marker="os^dv<>"[k % 7],
+                   markevery=(k * 3, 12), markersize=4, alpha=0.9) for k in range(n)]
     for ax, panel in zip(axs, panels):
         if panel == "stable":
             _panel_stable(ax, series, x, xs)
             continue
-        for (label, sub), color in zip(series, colors):
+        for (label, sub), color, st in zip(series, colors, styles):
             xv = sub[x].values / xs
             if panel == "lam":
-                ax.plot(xv, sub["lam"].values, color=color, label=label)
-                ax.plot(xv, sub["lambda_crit"].values, color=color, ls="--")
+                ax.plot(xv, sub["lam"].values, color=color, label=label, **st)
+                ax.plot(xv, sub["lambda_crit"].values, color=color, ls="--", **st)
             elif panel == "growth_rate":
-                ax.plot(xv, sub["growth_rate"].values, color=color, label=label)
+                _growth_lines(ax, xv, sub["growth_rate"].values, color, label, st)
             elif panel == "critical":
                 name = spec.stabilise["input"]
                 scale, _ = _display(name)
-                ax.plot(xv, sub[f"{name}_crit"].values / scale, color=color, label=label)
+                ax.plot(xv, sub[f"{name}_crit"].values / scale, color=color, label=label, **st)
             elif panel == "sub_altitude":
-                ax.plot(xv, sub["sub_altitude"].values / 1e3, color=color, label=label)
+                ax.plot(xv, sub["sub_altitude"].values / 1e3, color=color, label=label, **st)
             elif panel == "rho_cds_m":
-                ax.plot(xv, sub["rho_cds_m"].values, color=color, label=label)
+                ax.plot(xv, sub["rho_cds_m"].values, color=color, label=label, **st)
+        if n > 1 and panel in ("lam", "sub_altitude", "critical"):
+            ax.annotate("where the curves overlap, the series agree (widths and markers "
+                        "tell them apart)", (0.01, 0.02), xycoords="axes fraction",
+                        fontsize=7, color="0.3")
         _decorate(ax, panel, spec, ds, series)
     axs[-1].set_xlabel(_label(x))
     fig.suptitle(_title(spec, ds), fontsize=10)
     return fig
+
+
+def _growth_lines(ax, xv, g, color, label, style):
+    """|growth rate| on a log scale, solid where the swinging grows (> 0), dashed where
+    it decays (< 0): the sign is in the line style, never hidden in a linear band."""
+    grows = np.where(g > 0, np.abs(g), np.nan)
+    decays = np.where(g < 0, np.abs(g), np.nan)
+    # Join the two pieces where the sign changes, so each curve is continuous.
+    change = np.flatnonzero(np.diff(np.sign(g)) != 0)
+    for i in change:
+        grows[i + 1] = grows[i + 1] if g[i + 1] > 0 else np.abs(g[i + 1])
+        decays[i] = decays[i] if g[i] < 0 else np.abs(g[i])
+    ax.plot(xv, grows, color=color, label=label, **style)
+    ax.plot(xv, decays, color=color, ls="--", **{**style, "marker": None})
 
 
 def _panel_stable(ax, series, x, xs):
@@ -164,32 +187,25 @@ def _decorate(ax, panel, spec: Spec, ds, series):
         ax.set_title("λ at the subsatellite (solid) vs exact critical λ* (dashed): "
                      "unstable where solid > dashed", fontsize=9)
     elif panel == "growth_rate":
-        ax.axhline(0.0, color="k", lw=0.8)
-        # Symmetric log: growth rates span many decades (drag, hence damping and growth,
-        # falls exponentially with altitude) and their sign is the point.
+        from matplotlib.lines import Line2D
+
         g = np.abs(ds["growth_rate"].values)
         g = g[np.isfinite(g) & (g > 0)]
-        linthresh = 10.0 ** np.clip(np.floor(np.log10(g.min())), -14, -6) if g.size else 1e-9
-        from matplotlib.ticker import FixedLocator
-
-        ax.set_yscale("symlog", linthresh=linthresh, linscale=0.6)
-        if g.size:  # every other decade from 100 × linthresh up, and 0
-            k0 = round(math.log10(linthresh)) + 2
-            pos = [10.0**k for k in range(k0, math.floor(math.log10(g.max())) + 1, 2)]
-            ax.yaxis.set_major_locator(FixedLocator([-v for v in pos[::-1]] + [0.0] + pos))
+        ax.set_yscale("log")
         for rate, text in ((1.0 / 86400.0, "e-folding in 1 day"),
                            (1.0 / 3.15576e7, "e-folding in 1 year")):
             if g.size and g.min() < rate < g.max():
                 ax.axhline(rate, color="0.4", ls=":", lw=0.9)
                 ax.annotate(text, (0.99, rate), xycoords=("axes fraction", "data"),
                             ha="right", va="bottom", fontsize=7, color="0.3")
-        if g.size:
-            vals = ds["growth_rate"].values[np.isfinite(ds["growth_rate"].values)]
-            ax.set_ylim(min(float(vals.min()) * 3.0, -linthresh), max(float(vals.max()) * 3.0,
-                                                                       linthresh))
-        ax.set_ylabel("growth rate (1/s)")
-        ax.set_title("growth rate of the least stable mode (> 0: swinging grows; "
-                     f"symmetric log, linear within ±{linthresh:.0e})", fontsize=9)
+        ax.set_ylabel("|growth rate| (1/s)")
+        ax.set_title("|growth rate| of the least stable mode: solid = grows (unstable), "
+                     "dashed = decays (stable)", fontsize=9)
+        handles, labels = ax.get_legend_handles_labels()
+        handles += [Line2D([], [], color="k", label="grows"),
+                    Line2D([], [], color="k", ls="--", label="decays")]
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8,
+                  frameon=False)
     elif panel == "critical":
         name = spec.stabilise["input"]
         scale, unit = _display(name)
@@ -220,7 +236,7 @@ def _decorate(ax, panel, spec: Spec, ds, series):
         ax.set_ylabel("ρ_s C_D S/m (1/m)")
         ax.axhline(2e-9, color="k", ls=":", lw=1.0, label="the Note: 2e-9")
     handles, labels = ax.get_legend_handles_labels()
-    if handles and panel != "lam":
+    if handles and panel not in ("lam", "growth_rate"):
         shift = 1.13 if panel == "critical" and spec.stabilise["input"] == "ea" else 1.0
         ax.legend(loc="upper left", bbox_to_anchor=(shift, 1.0), fontsize=8, frameon=False)
     ax.grid(True, alpha=0.3)

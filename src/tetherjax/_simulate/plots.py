@@ -53,6 +53,8 @@ def _locus_panel(ax, dev, orbits, keep, scale, unit, norm, label):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     ax.autoscale_view()
+    # Equal scale: the ellipse's slenderness is the point of the Note's Fig. 2.
+    ax.set_aspect("equal", adjustable="box")
     return lc
 
 
@@ -102,7 +104,7 @@ def plot_locus(ts, deviation, linear, *, omega: float, t_window: float = math.na
     fig.colorbar(lc, ax=axes, label="time (orbits)", shrink=0.9)
     fig.suptitle(
         (title + "\n" if title else "")
-        + "locus of the subsatellite about its steady position (axes not to the same scale)",
+        + "locus of the subsatellite about its steady position (both axes to the same scale)",
         fontsize=10,
     )
     if path is not None:
@@ -176,6 +178,17 @@ def plot_amplitude(
     finite = np.asarray(local_rate)[np.isfinite(local_rate)]
     span = abs(linear_rate) or (float(np.max(np.abs(finite))) if finite.size else 0.0) or 1e-6
     bottom.set_ylim(linear_rate - 1.5 * span, linear_rate + 1.5 * span)
+    amp = np.asarray(amplitude, dtype=float)
+    amp = amp[np.isfinite(amp) & (amp > 0)]
+    if amp.size and amp.max() / amp.min() < 10.0:
+        # A slow change (a stable case decays by a few per cent) vanishes on a log
+        # scale; a linear one, zoomed on the amplitude, shows it.
+        top.set_yscale("linear")
+        pad = 0.15 * (amp.max() - amp.min()) or 0.05 * amp.max()
+        top.set_ylim(amp.min() - pad, amp.max() + pad)
+        change = amp[-1] / amp[0] - 1.0
+        top.annotate(f"linear scale: the amplitude changes by {change:+.1%} over the run",
+                     (0.01, 0.03), xycoords="axes fraction", fontsize=8, color="0.3")
     top.set_ylabel("amplitude, semi-major axis (m)")
     bottom.set_ylabel("growth rate (1/s)")
     bottom.set_xlabel(f"time (orbits; one orbit 2π/ω = {2 * math.pi / omega:.0f} s)")
