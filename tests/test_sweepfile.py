@@ -1,9 +1,7 @@
 """Sweep files: the schema, every malformed case, the CLI, the NetCDF round trip and
-the hand-over of physical-system files."""
+physical files sharing the schema and its one error."""
 
-import sys
 import textwrap
-import types
 from pathlib import Path
 
 import numpy as np
@@ -197,37 +195,28 @@ def test_cli_writes_netcdf_and_png_that_round_trip(tmp_path, capsys):
     xr.testing.assert_allclose(back.drop_attrs(), direct.drop_attrs(), rtol=1e-15)
 
 
-def test_system_sweep_is_handed_over(tmp_path, monkeypatch):
-    calls = []
-    dataset = tj.sweep({"ea_m": [5.0, 20.0]}, quantities=["stable"], quiet=True)
+def test_physical_files_share_the_schema_and_the_error(tmp_path, capsys):
+    """An [atmosphere] table makes a sweep physical: the same loader, the same
+    SweepFileError (one class), the input map attached; the old [system] is refused."""
+    from tetherjax._sweep import errors, physical
 
-    def fake_run(path, data, out_dir, quiet):
-        calls.append((path, data, out_dir, quiet))
-        return dataset, out_dir / "phys.png"
-
-    fake = types.ModuleType("tetherjax._physics.system_sweep")
-    fake.run_sweep_file = fake_run
-    monkeypatch.setitem(sys.modules, "tetherjax._physics.system_sweep", fake)
-    path = write(tmp_path, 'name = "phys"\n[system]\nmass = 500.0\n[axes.altitude]\nvalues = [110e3, 120e3]\n')
-    run = run_sweep_file(path, tmp_path / "o", quiet=True)
-    (p, data, out_dir, quiet), = calls
-    assert p == path and data["system"] == {"mass": 500.0} and out_dir == tmp_path / "o" and quiet
-    assert run.nc_path == tmp_path / "o" / "phys.nc" and run.png_path == tmp_path / "o" / "phys.png"
-    with xr.open_dataset(run.nc_path, engine="netcdf4") as back:
-        xr.testing.assert_identical(back.load(), dataset)
-
-
-def test_system_sweep_without_front_end_is_a_clear_error(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "tetherjax._physics.system_sweep", None)  # import fails
-    path = write(tmp_path, 'name = "phys"\n[atmosphere]\nmodel = "msis"\n')
-    with pytest.raises(SweepFileError, match="needs tetherjax._physics.system_sweep"):
-        run_sweep_file(path, tmp_path, quiet=True)
-    assert main(["sweep", str(path), "-o", str(tmp_path)]) == 2
-    assert "physical-system sweep" in capsys.readouterr().err
+    assert SweepFileError is errors.SweepFileError is tj.SweepFileError
+    assert not hasattr(physical, "SweepFileError") or physical.SweepFileError is SweepFileError
+    path = write(tmp_path, 'name = "phys"\n[atmosphere]\nmodel = "exponential"\n'
+                 'preset = "note"\n[fixed]\nmass = 400.0\n[axes.altitude]\nvalues = [2e5, 3e5]\n')
+    spec = load_sweep_file(path)
+    assert is_system_sweep(read_sweep_toml(path)[1]) and spec.inputs is not None
+    assert spec.fixed == {"mass": 400.0} and list(spec.axes) == ["altitude"]
+    old = write(tmp_path, 'name = "old"\n[system]\nmass = 500.0\n[axes.altitude]\nvalues = [2e5]\n',
+                "old.toml")
+    with pytest.raises(SweepFileError, match="system: the table of fixed physical inputs is"):
+        load_sweep_file(old)
+    assert main(["sweep", str(old), "-o", str(tmp_path)]) == 2
+    assert "[fixed]" in capsys.readouterr().err
 
 
 def test_shipped_sweep_files_are_valid():
-    # (Files with [system] or [atmosphere] belong to the physical front end.)
+    # (Files with an [atmosphere] table sweep physical inputs: test_system_sweep.py.)
     files = [f for f in sorted(SWEEPS.glob("*.toml")) if not is_system_sweep(read_sweep_toml(f)[1])]
     names = {f.stem for f in files}
     assert {"paper-lambda-ea", "paper-lambda-ea-rho4e-9", "paper-lambda-rho", "paper-3d"} <= names

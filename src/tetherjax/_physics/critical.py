@@ -143,8 +143,10 @@ def critical_value(
     def delta3(u):
         return boundary_function(params(u)[0])
 
-    stable_a = stable(jax.lax.stop_gradient(a0))
-    stable_b = stable(jax.lax.stop_gradient(b0))
+    # The bracket's ends in one batched evaluation (one copy of the operating-point
+    # solve in the compiled program instead of two).
+    ends = jax.vmap(stable)(jax.lax.stop_gradient(jnp.stack([a0, b0])))
+    stable_a, stable_b = ends[0], ends[1]
 
     def solve(_f, _guess):
         def body(_, ab):
@@ -162,6 +164,8 @@ def critical_value(
 
     u = jax.lax.custom_root(delta3, a0, solve, tangent_solve)
     edge = jax.lax.stop_gradient(u)
-    found = (stable_a != stable_b) & params(edge - 1e-9)[1] & params(edge + 1e-9)[1]
+    # A steady state on both sides of the change, or it is the edge of existence.
+    both = jax.vmap(lambda v: params(v)[1])(jnp.stack([edge - 1e-9, edge + 1e-9]))
+    found = (stable_a != stable_b) & both[0] & both[1]
     return CriticalInput(value=jnp.where(found, jnp.exp(u), jnp.nan), stable_above=stable_b,
                          found=found)
