@@ -368,7 +368,13 @@ def test_amplitude_plot_shows_its_data():
     fig = plot_amplitude(ts, pred * 1.01, pred, np.full(101, 4e-5), 4e-5, omega=1.18e-3,
                          t_departure=3e4, t_slack=4.5e4)
     top, bottom = fig.axes[:2]
-    assert top.get_yscale() == "log"
+    # A change by less than a factor 10 (here e^2) is drawn on a linear scale, so that a
+    # slow change (a stable case decays by a few per cent) shows; more, on a log scale.
+    assert top.get_yscale() == "linear"
+    assert top.get_ylim()[0] <= 1.01 and top.get_ylim()[1] >= float(pred[-1]) * 1.01
+    steep = np.exp(1e-4 * ts)
+    fig_log = plot_amplitude(ts, steep, steep, np.full(101, 1e-4), 1e-4, omega=1.18e-3)
+    assert fig_log.axes[0].get_yscale() == "log"
     labels = [line.get_label() for line in top.get_lines()]
     assert any(lbl.startswith("linear") for lbl in labels)
     lin = next(line for line in top.get_lines() if line.get_label().startswith("linear"))
@@ -380,6 +386,7 @@ def test_amplitude_plot_shows_its_data():
     panels = [ax for ax in fig.axes if ax.get_title()]
     assert len(panels) == 4
     assert all("along-track" in ax.get_xlabel() for ax in panels)
+    assert all(ax.get_aspect() == 1.0 for ax in panels)  # to the same scale
 
 
 def test_cli_simulate_writes_files_and_reports(unstable_long, tmp_path, capsys):

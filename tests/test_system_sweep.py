@@ -168,39 +168,30 @@ def test_map_sweep_and_plot(map_run):
 
 
 def test_other_physical_axes(tmp_path):
+    # A System input (Young's modulus) and an NRLMSIS input (F10.7) as axes: one table
+    # case per F10.7 value, exact there.
     text = """
-name = "mass-modulus"
+name = "modulus-f107"
 [fixed]
-altitude = 230e3
+altitude = 400e3
+mass = 300.0
 [atmosphere]
-f107 = 100.0
-f107a = 120.0
-ap = 8.0
-[axes.mass]
-values = [300.0, 600.0]
+ap = 10.0
+f107a = 150.0
+[axes.f107]
+values = [80.0, 200.0]
 [axes.youngs_modulus]
 values = [5e9, 2e10]
 """
     path, data = write(tmp_path, text)
     ds, _ = run_sweep_file(path, data, tmp_path, quiet=True)
     ea = ds.youngs_modulus.values[None, :] * np.pi * (1.2e-3) ** 2 / 4
-    np.testing.assert_allclose(ds.ea_m.values, ea / ds.mass.values[:, None], rtol=1e-12)
-    text2 = """
-name = "f107"
-[atmosphere]
-ap = 10.0
-f107a = 150.0
-[axes.f107]
-values = [80.0, 200.0]
-[axes.altitude]
-values = [300e3, 400e3]
-"""
-    path, data = write(tmp_path, text2, "f.toml")
-    ds, _ = run_sweep_file(path, data, tmp_path, quiet=True)
-    one = tj.operating_point(tj.System.note(altitude=400e3),
+    np.testing.assert_allclose(ds.ea_m.values, ea / 300.0 * np.ones((2, 1)), rtol=1e-12)
+    one = tj.operating_point(tj.System.note(altitude=400e3, mass=300.0, youngs_modulus=2e10),
                              tj.MSISAtmosphere(f107=200.0, f107a=150.0, ap=10.0))
-    assert np.isclose(float(ds.lam.sel(f107=200.0, altitude=400e3)), float(one.params.lam),
-                      rtol=5e-4)
+    got = float(ds.lam.sel(f107=200.0, youngs_modulus=2e10))
+    assert np.isclose(got, float(one.params.lam), rtol=5e-4)
+    assert float(ds.lam.sel(f107=80.0, youngs_modulus=2e10)) != got
 
 
 def test_bad_points_are_nan_with_status(tmp_path):
@@ -300,12 +291,13 @@ def test_shipped_sweeps_exist():
 def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
     from tetherjax._cli.main import main
 
-    path, _ = write(tmp_path, SMALL_MAP, "small-map.toml")
+    text = SMALL_MAP.split("[stabilise]")[0]  # the same tiles as the resume test: no recompile
+    path, _ = write(tmp_path, text, "small-map.toml")
     assert main(["sweep", str(path), "-o", str(tmp_path / "cli"), "--quiet"]) == 0
     assert (tmp_path / "cli" / "small-map.png").exists()
     ds = xr.open_dataset(tmp_path / "cli" / "small-map.nc")
-    assert "tether_diameter_crit" in ds and ds.attrs["atmosphere_model"] == "exponential"
-    assert ds.attrs["sweep_name"] == "small-map" and "[stabilise]" in ds.attrs["sweep_file_contents"]
+    assert "sub_altitude" in ds and ds.attrs["atmosphere_model"] == "exponential"
+    assert ds.attrs["sweep_name"] == "small-map" and "[axes.tether_diameter]" in ds.attrs["sweep_file_contents"]
     bad, _ = write(tmp_path, "[atmosphere]\n[fixed]\nmass = -3.0\n[axes.altitude]\nvalues = [2e5]\n", "bad.toml")
     assert main(["sweep", str(bad), "-o", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err

@@ -174,7 +174,7 @@ def test_gradients_of_critical_inputs_match_host_finite_differences(level_table)
             x[k] += sign * step
             atm = tj.MSISAtmosphere(f107=x[2], f107a=x[2], ap=15.0)
             c = tj.critical_input(lambda ea: tj.System.note(altitude=x[0], mass=x[1], ea=ea),
-                                  atm, 3e3, 3e4, rtol=1e-8)
+                                  atm, 3e3, 3e4, rtol=1e-7)
             vals.append(float(c.value))
         fd = (vals[0] - vals[1]) / (2 * step)
         np.testing.assert_allclose(grad[k], fd, rtol=2e-2)
