@@ -25,7 +25,12 @@ other MSIS inputs: a sweep over presets gets one case per preset, exact at each)
 optionally over a grid of F10.7 *levels* (``f107`` nodes, with the 81-day mean equal to
 the daily value, as the presets define activity levels; Ap fixed): a query between
 levels is a cubic (interpax's ``"cubic"``: C1, central-difference slopes) interpolation
-in F10.7 of the altitude interpolants, so ρ and λ are smooth, differentiable functions of F10.7 too.
+in F10.7 of the altitude interpolants, so ρ and λ are smooth, differentiable functions of F10.7 too.  Ap and the
+81-day mean are not interpolated separately: a sweep over them (or over presets) gets
+one exact case per value, which costs one fit each and no interpolation error, and a
+smooth dependence (for gradients) is offered for the solar-flux level, the input a
+mission designer varies; a 3-D table (altitude × F10.7 × Ap) would multiply the build
+time by the Ap levels for a derivative nobody has asked for yet.
 
 Tables are cached on disk (:func:`cache_folder`: beside the CLI's compilation cache),
 keyed by the SHA-256 of every input that changes them, written atomically
