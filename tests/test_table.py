@@ -182,3 +182,25 @@ def test_gradients_of_critical_inputs_match_host_finite_differences(level_table)
                              tj.MSISAtmosphere(f107=140.0, f107a=140.0, ap=15.0), 3e3, 3e4,
                              rtol=1e-8)
     assert abs(value / float(host.value) - 1) < 1e-3
+
+
+def test_critical_diameter_gradient_is_the_implicit_one(level_table):
+    """d(critical tether diameter)/d(altitude, mass, modulus, F10.7) by the implicit
+    function theorem equals central differences of the same (tabulated) solve."""
+    modulus = tj._physics.system.NOTE_HARDWARE["youngs_modulus"]
+
+    def crit_d(x):
+        return tj.critical_value(
+            lambda d: tj.System.note(altitude=x[0], mass=x[1], tether_diameter=d,
+                                     youngs_modulus=x[2]),
+            level_table.replace(f107=x[3]), 2e-4, 2e-2).value
+
+    x0 = jnp.array([ALT, 500.0, modulus, 140.0])
+    steps = jnp.array([250.0, 5.0, 0.01 * modulus, 5.0])  # (1 km: 0.35 % truncation)
+    f = jax.jit(jax.vmap(crit_d))
+    grad = np.asarray(jax.jit(jax.grad(crit_d))(x0))
+    shifts = jnp.concatenate([jnp.diag(steps), -jnp.diag(steps)])
+    vals = np.asarray(f(x0[None, :] + shifts))
+    fd = (vals[:4] - vals[4:]) / (2 * np.asarray(steps))
+    np.testing.assert_allclose(grad, fd, rtol=2e-3)
+    assert np.all(grad != 0)
