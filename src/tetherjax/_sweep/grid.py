@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._equilibrium.steady_state import MAX_TETHER_TO_RADIUS
 from .._model.params import _RANGES, FIELDS, LONG_NAMES, PAPER, UNITS, ParameterError, _range_text
 
 # name: (units, long name); units None for booleans.
@@ -27,6 +28,11 @@ QUANTITY_META: dict[str, tuple[str | None, str]] = {
         "exactly stable: Routh-Hurwitz on the characteristic polynomial of Eqs. (15)-(16)",
     ),
     "valid": (None, "a steady state exists (Eqs. (10)-(13)) and every input is physical"),
+    "assumptions_ok": (
+        None,
+        f"valid and the model applies: l_s / R <= {MAX_TETHER_TO_RADIUS:g} "
+        "(gravity linearised, Eq. (9))",
+    ),
     "lambda_crit": (
         "1/m",
         "exact critical density gradient λ* (largest root of the Hurwitz determinant Δ3)",
@@ -46,7 +52,7 @@ QUANTITIES: tuple[str, ...] = tuple(QUANTITY_META)
 """Data variables a sweep can compute (``valid`` is always included)."""
 
 LAMBDA_FREE: frozenset[str] = frozenset(
-    {"lambda_crit", "lambda_crit_approx", "X", "Z", "l", "tension_m", "strain"}
+    {"lambda_crit", "lambda_crit_approx", "X", "Z", "l", "tension_m", "strain", "assumptions_ok"}
 )
 """Quantities that do not depend on λ: in a sweep over λ they have no λ dimension."""
 

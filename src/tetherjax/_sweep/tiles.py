@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._equilibrium.steady_state import equilibrium
+from .._equilibrium.steady_state import assumptions_hold, equilibrium
 from .._model.params import Params
 from .._spectrum.quartic import least_stable_mode
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
@@ -98,6 +98,8 @@ def _sweep_chunk(
     for name in _EQUILIBRIUM_FIELDS:
         if name in wanted:
             outer[name] = getattr(eq, name)[..., 0]
+    if "assumptions_ok" in wanted:
+        outer["assumptions_ok"] = assumptions_hold(p_outer)[..., 0]
     if "lambda_crit" in wanted:
         outer["lambda_crit"] = lambda_crit(p_outer)[..., 0]
     if "lambda_crit_approx" in wanted:
@@ -245,19 +247,23 @@ def _copy_out(
 
 
 def _progress(total: int, quiet: bool, n_devices: int, initial: int = 0):
-    """The progress bar: points done, points/s and the time left, over all devices."""
+    """The progress bar: points done (computed and, for a store, written), points/s
+    and the time left, over all devices; on a terminal only (never into a log), and
+    left on screen at the end, so that a finished sweep shows what it did."""
+    import sys
+
     from tqdm.auto import tqdm
 
     where = f" on {n_devices} devices" if n_devices > 1 else ""
     return tqdm(
         total=total,
         initial=initial,
-        disable=quiet,
-        delay=1.0,  # only sweeps longer than a second show a bar
+        disable=quiet or not sys.stderr.isatty(),
+        delay=0.0,  # at once: the first chunk waits for the compilation
         unit="pt",
         unit_scale=True,
         desc="sweep" + where,
-        leave=False,
+        leave=True,
     )
 
 
