@@ -643,7 +643,7 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     if no_state:
         lines.append("  no point of this sweep has a steady state (the map says so): "
                      "check the fixed values (e.g. EA/m > 3 ω² l0)")
-        computed = n if run.points_computed is None else run.points_computed
+    computed = n if run.points_computed is None else run.points_computed
     rate = computed / run.seconds if run.seconds > 0 else float("inf")
     where = f" on {run.devices} devices" if run.devices > 1 else ""
     # Honest timing: computing (JIT compilation included: on small sweeps it is most

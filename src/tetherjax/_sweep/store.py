@@ -577,11 +577,13 @@ def sweep_to_store(
     # One writer at a time on one machine (a multi-host run splits the blocks instead).
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
-        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices)
+        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
     return xr.open_zarr(str(path), consolidated=True)
 
 
-def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices) -> None:
+def _sweep_into(
+    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None
+) -> None:
     import sys
 
     from .sharding import process_info, resolve_devices
