@@ -19,7 +19,7 @@ import pytest
 import xarray as xr
 
 import tetherjax as tj
-import tetherjax._sweep.engine as sweep_module
+import tetherjax._sweep.grid as sweep_module
 from tetherjax._cli.main import main
 from tetherjax._sweep.lock import lock_path, store_lock
 
@@ -185,7 +185,7 @@ def test_a_lock_waits_for_its_holder_and_a_dead_holder_does_not_block(tmp_path, 
 
 def _cli(args, **kwargs):
     code = (
-        "import sys, tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
+        "import sys, tetherjax._sweep.grid as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
         "from tetherjax._cli.main import main; sys.exit(main())\n"
     )
     return subprocess.Popen(
