@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "tetherjax._cli.sweep",  # sweep
     "tetherjax._cli.simulate",  # simulate
     "tetherjax._cli.criticality",  # criticality
+    "tetherjax._cli.system",  # system
     "tetherjax._cli.verify",  # verify (issue 11)
     "tetherjax._cli.model_boundary",  # model-boundary (any tetherjax.Model)
     "tetherjax._cli.risk",  # risk (issue 14)

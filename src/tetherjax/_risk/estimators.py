@@ -173,7 +173,7 @@ def _estimate_host(problem, key, shift, n, chunk_size, keep=0):
     """Host atmospheres (NRLMSIS): the same blocks and per-block sums, the operating
     point solved on the host for a chunk of blocks at a time, summed in block order.
     Also returns ln(λ*/λ) of the first ``keep`` samples."""
-    from .._physics.system import operating_point
+    from .._physics.operating_point import operating_point
 
     nb = n_blocks(n)
     k = max(1, min(chunk_size // BLOCK, nb))

@@ -127,7 +127,8 @@ def _distribution(path: Path, name: str, table: Any):
 
 
 def _atmosphere(path: Path, table: Any):
-    from .._physics.atmosphere import ExponentialAtmosphere, MSISAtmosphere
+    from .._physics.atmosphere import ExponentialAtmosphere
+    from .._physics.msis import MSISAtmosphere
 
     t = _table(path, table, "atmosphere")
     model = t.pop("model", "msis")

@@ -104,7 +104,7 @@ class Problem:
         if not self.physical:
             values = {**PAPER, **self.fixed, **x}
             return Params(**{f: jnp.asarray(values[f], dtype=jnp.float64) for f in FIELDS})
-        from .._physics.system import operating_point
+        from .._physics.operating_point import operating_point
 
         system, atmosphere = self.physical_inputs(x)
         return operating_point(system, atmosphere).params

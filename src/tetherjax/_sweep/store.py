@@ -7,7 +7,7 @@ variable (λ-free variables, which lack the λ dimension, are chunked by the blo
 other sides and written by the blocks at the first λ block).  A block is evaluated
 by the sweep kernel on its own slice of the axes, padded to the full block shape at
 the grid's edges (so there is one compiled program), and D blocks go out at a time,
-one per local device (:class:`tetherjax._sweep.engine._Kernel`).
+one per local device (:class:`tetherjax._sweep.tiles._Kernel`).
 
 Verification (issue 11).  A marker also records the CRC-32 of every chunk file its
 block wrote and a digest of itself (:mod:`tetherjax._sweep.integrity`); a run that
@@ -58,22 +58,17 @@ import numpy as np
 
 from .._model.params import LONG_NAMES, UNITS
 from . import integrity
-from .engine import (
+from .grid import (
     LAMBDA_FREE,
     _MODE_FIELDS,
     QUANTITIES,
     QUANTITY_META,
-    _check_axes,
     _check_chunk_size,
-    _check_fixed,
-    _check_quantities,
-    _copy_out,
-    _host_arrays,
-    _Kernel,
+    _check_inputs,
     _plan,
-    _progress,
     infer_spacing,
 )
+from .tiles import _copy_out, _host_arrays, _Kernel, _progress
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -104,11 +99,14 @@ def _digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _spec(axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str]) -> dict:
-    """The sweep's specification as JSON-able data (axis values by their hash)."""
+def _spec(
+    axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str], inputs=None
+) -> dict:
+    """The sweep's specification as JSON-able data (axis values by their hash; with an
+    input map, its description: the atmosphere model, its inputs, the critical input)."""
     from .. import __version__
 
-    return {
+    spec = {
         "format": STORE_FORMAT,
         "tetherjax_version": __version__,
         "dims": list(axes),
@@ -120,6 +118,9 @@ def _spec(axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozense
         "fixed": {n: v for n, v in sorted(fixed.items()) if n not in axes},
         "quantities": sorted(wanted),
     }
+    if inputs is not None:
+        spec["inputs"] = json.loads(json.dumps(inputs.describe, sort_keys=True))
+    return spec
 
 
 def fingerprint(spec: dict) -> str:
@@ -205,6 +206,7 @@ def _create(
     names_outer: tuple[str, ...],
     blocks: _Blocks,
     attrs: dict[str, Any],
+    plan=None,
 ) -> None:
     """Create the empty store (Zarr format 2, consolidated metadata) in
     ``PATH.creating``, then rename it to PATH: a killed creation leaves no store."""
@@ -214,7 +216,7 @@ def _create(
     _remove_stale_creations(path)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.creating-{os.getpid()}-"))
     try:
-        _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs)
+        _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs, plan)
         os.rename(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)  # our own, uniquely named folder
@@ -244,12 +246,17 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs) -> None:
+def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs, plan=None) -> None:
+    meta = QUANTITY_META if plan is None else plan.meta
+
+    def units_of(n: str) -> tuple[str, str]:
+        return (UNITS[n], LONG_NAMES[n]) if plan is None else plan.axis_units(n)
+
     group = zarr.open_group(str(tmp), mode="w", zarr_format=2, attributes=attrs)
     for n, values in axes.items():
         coord = group.create_array(
             n, shape=values.shape, chunks=values.shape, dtype="f8", fill_value=None,
-            attributes={"_ARRAY_DIMENSIONS": [n], "units": UNITS[n], "long_name": LONG_NAMES[n],
+            attributes={"_ARRAY_DIMENSIONS": [n], "units": units_of(n)[0], "long_name": units_of(n)[1],
                         "spacing": spacing.get(n) or infer_spacing(values)},
         )
         coord[:] = values
@@ -257,7 +264,7 @@ def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, a
     other = tuple(n for n in names if n != "lam")
     for q in names_full + names_outer:
         dims = names if q in names_full else other
-        units, long_name = QUANTITY_META[q]
+        units, long_name = meta[q]
         shape = tuple(blocks.sizes[names.index(d)] for d in dims)
         chunks = tuple(blocks.block[names.index(d)] for d in dims)
         boolean = units is None
@@ -319,7 +326,8 @@ def _layout(path: Path) -> tuple[_Blocks, tuple[str, ...], tuple[str, ...]]:
     blocks = _Blocks(dims, sizes, tuple(int(b) for b in attrs["tetherjax_block_shape"]))
     wanted = set(spec["quantities"])
     lam_swept = "lam" in dims
-    chosen = [q for q in QUANTITIES if q in wanted]
+    # The core's quantities, then an input map's own (a physical sweep's), by name.
+    chosen = [q for q in QUANTITIES if q in wanted] + sorted(wanted - set(QUANTITIES))
     full = tuple(q for q in chosen if q not in LAMBDA_FREE or not lam_swept)
     outer = tuple(q for q in chosen if q in LAMBDA_FREE and lam_swept)
     return blocks, full, outer
@@ -509,12 +517,12 @@ def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out)
     return counts
 
 
-def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_Blocks, dict]:
+def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None) -> tuple[_Blocks, dict]:
     """Open (checking its fingerprint) or create the store; returns its blocks."""
     from .sharding import process_info
 
     index, _ = process_info()
-    spec = _spec(axes, fixed, wanted)
+    spec = _spec(axes, fixed, wanted, inputs)
     fp = fingerprint(spec)
     names = tuple(axes)
     sizes = tuple(a.size for a in axes.values())
@@ -527,8 +535,8 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
     if path.exists():
         return _Blocks(names, sizes, _open_existing(path, spec, fp)), spec
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
-    plan = _plan(axes, wanted, chunk)
-    from .engine import _dataset
+    plan = _plan(axes, wanted, chunk, inputs)
+    from .tiles import _dataset
 
     # The global attributes of an in-memory sweep, plus the store's own.
     template = _dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {}, {})
@@ -538,7 +546,7 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs) -> tuple[_B
         "tetherjax_block_shape": list(blocks.block),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    _create(path, axes, spacing, plan.full_names, plan.outer_names, blocks, store_attrs)
+    _create(path, axes, spacing, plan.full_names, plan.outer_names, blocks, store_attrs, plan)
     return blocks, spec
 
 
@@ -552,6 +560,7 @@ def sweep_to_store(
     attrs: Mapping[str, Any] | None,
     quiet: bool,
     devices: int | Sequence[Any] | None,
+    inputs=None,
 ) -> "xr.Dataset":
     """The body of ``tetherjax.sweep(..., store=PATH)`` (checked arguments): compute
     this process's unmarked blocks into the store, return it opened lazily."""
@@ -568,17 +577,19 @@ def sweep_to_store(
     # One writer at a time on one machine (a multi-host run splits the blocks instead).
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
-        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices)
+        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
     return xr.open_zarr(str(path), consolidated=True)
 
 
-def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices) -> None:
+def _sweep_into(
+    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None
+) -> None:
     import sys
 
     from .sharding import process_info, resolve_devices
 
     zarr = _import_zarr()
-    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}))
+    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}), inputs)
     index, count = process_info()
     if count == 1:  # the only writer (it holds the lock): no marker write is under way
         for tmp in (path / DONE).glob(".*.tmp"):
@@ -607,8 +618,8 @@ def _sweep_into(path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, d
         devices = resolve_devices(devices)
         block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
         # One kernel call computes a whole block: m = every tile of the block.
-        plan = _plan(block_axes, wanted, 1 << 62)
-        kernel = _Kernel(plan, fixed, devices)
+        plan = _plan(block_axes, wanted, 1 << 62, inputs)
+        kernel = _Kernel(plan, fixed, devices, None if inputs is None else inputs.aux)
         group = zarr.open_group(str(path), mode="r+")
         arrays = {q: group[q] for q in plan.full_names + plan.outer_names}
         steps = [todo[i : i + kernel.n] for i in range(0, len(todo), kernel.n)]
@@ -650,7 +661,7 @@ def _probe_write(axes: dict[str, np.ndarray], plan, block: tuple[int, ...], host
     blocks = _Blocks(tuple(axes), tuple(a.size for a in axes.values()), block)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "probe.zarr"
-        _create(path, axes, {}, plan.full_names, plan.outer_names, blocks, {})
+        _create(path, axes, {}, plan.full_names, plan.outer_names, blocks, {}, plan)
         group = zarr.open_group(str(path), mode="r+")
         arrays = {q: group[q] for q in plan.full_names + plan.outer_names}
         start = time.perf_counter()
@@ -714,6 +725,7 @@ def dry_run(
     store: str | os.PathLike[str] | None = None,
     devices: int | Sequence[Any] | None = None,
     probe: bool = True,
+    inputs=None,
 ) -> DryRun:
     """Size a sweep without computing it: grid, chunking, devices, memory, and the
     time from a timed probe unless ``probe`` is False: one step of the compiled
@@ -722,9 +734,7 @@ def dry_run(
     is estimated from :data:`RUNTIME_MIB` and :data:`XLA_BYTES_PER_POINT`."""
     from .sharding import process_info, resolve_devices
 
-    axes = _check_axes(axes)
-    fixed_values = _check_fixed(fixed, axes)
-    wanted = _check_quantities(quantities)
+    axes, fixed_values, wanted, bound = _check_inputs(axes, fixed, quantities, inputs)
     chunk = _check_chunk_size(chunk_size, wanted)
     devices = resolve_devices(devices)
     _, n_proc = process_info()
@@ -734,19 +744,20 @@ def dry_run(
     done = 0
     block = block_shape(sizes, chunk)
     if path is not None and path.exists():
-        block = _open_existing(path, _spec(axes, fixed_values, wanted), fingerprint(_spec(axes, fixed_values, wanted)))
+        spec = _spec(axes, fixed_values, wanted, bound)
+        block = _open_existing(path, spec, fingerprint(spec))
         done = len(_done(path))
     if path is not None:
         blocks = _Blocks(tuple(axes), sizes, block)
         n_chunks, chunk_points = blocks.n, math.prod(block)
-        plan = _plan({n: np.empty(b) for n, b in zip(axes, block)}, wanted, 1 << 62)
+        plan = _plan({n: np.empty(b) for n, b in zip(axes, block)}, wanted, 1 << 62, bound)
     else:
-        plan = _plan(axes, wanted, chunk)
+        plan = _plan(axes, wanted, chunk, bound)
         t = plan.tiling
         n_chunks = -(-t.n_tiles // t.m)
         chunk_points = t.m * t.t_k * t.t_l
-    full = _plan(axes, wanted, chunk)
-    item = {q: (1 if QUANTITY_META[q][0] is None else 8) for q in QUANTITIES}
+    full = _plan(axes, wanted, chunk, bound)
+    item = {q: (1 if full.meta[q][0] is None else 8) for q in full.meta}
     lam_size = axes["lam"].size if "lam" in axes else 1
     result_bytes = sum(item[q] for q in full.full_names) * n_points + sum(
         item[q] for q in full.outer_names
@@ -759,14 +770,14 @@ def dry_run(
         working += result_bytes
     rate = seconds = None
     if probe:
-        kernel = _Kernel(plan, fixed_values, devices)
+        kernel = _Kernel(plan, fixed_values, devices, None if bound is None else bound.aux)
         if path is not None:
             placed = kernel.place(
                 [_block_axes(_Blocks(tuple(axes), sizes, block), plan, axes, fixed_values.get("lam", 0.0), 0)]
                 * kernel.n
             )
         else:
-            lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed_values["lam"]])
+            lam_axis = axes["lam"] if plan.lam_swept else np.array([fixed_values.get("lam", 0.0)])
             placed = kernel.place([(tuple(axes[n] for n in plan.other), lam_axis)])
         firsts = [0] * kernel.n
         import jax
@@ -782,7 +793,7 @@ def dry_run(
         seconds = remaining / rate / n_proc
     return DryRun(
         dict(zip(axes, sizes)), n_points, chunk_points, n_chunks, len(devices), n_proc,
-        tuple(q for q in QUANTITIES if q in wanted), int(result_bytes), working, rate,
+        tuple(q for q in full.meta if q in wanted), int(result_bytes), working, rate,
         seconds, path, done,
     )
 
