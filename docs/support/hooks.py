@@ -1,0 +1,32 @@
+"""MkDocs hooks for the tetherjax site.
+
+* Puts ``docs/support`` on ``sys.path`` so that the pages' executed code blocks can
+  ``import docs_support`` (figures as inline PNGs, tables from data).
+* Expands ``<!-- api-reference -->`` into one mkdocstrings directive per public name of
+  ``tetherjax`` (everything ``tetherjax/__init__.py`` re-exports), so the API reference
+  can never miss a name.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def on_config(config, **kwargs):
+    if _HERE not in sys.path:
+        sys.path.insert(0, _HERE)
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    os.environ.setdefault("TETHERJAX_DOCS_BUILD", "1")
+    return config
+
+
+def on_page_markdown(markdown, page, config, files, **kwargs):
+    marker = "<!-- api-reference -->"
+    if marker not in markdown:
+        return markdown
+    import docs_support
+
+    return markdown.replace(marker, docs_support.api_reference_markdown())

@@ -1,0 +1,60 @@
+site_name: tetherjax
+site_description: In-plane stability of a tethered subsatellite in a density-graded atmosphere, as differentiable batched JAX kernels
+repo_name: tetherjax
+strict: true
+docs_dir: docs
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+      primary: indigo
+hooks:
+  - docs/support/hooks.py
+plugins:
+  - search
+  - markdown-exec
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            heading_level: 3
+            members_order: source
+            show_signature_annotations: false
+            separate_signature: true
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.details
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+  - pymdownx.arithmatex
+nav:
+  - Getting started: index.md
+  - Tutorials: tutorials.md
+  - The Note reproduced: paper.md
+  - Stability maps: maps.md
+  - Boundaries and gradients: boundaries.md
+  - Nonlinear simulation: simulation.md
+  - Physical inputs and atmospheres: physics.md
+  - Scale-out and stores: scale-out.md
+  - Performance: performance.md
+  - Reference:
+      - Sweep-file schema: reference/sweep-files.md
+      - Command line: reference/cli.md
+      - Python API: reference/api.md
