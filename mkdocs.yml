@@ -51,10 +51,14 @@ nav:
   - Stability maps: maps.md
   - Boundaries and gradients: boundaries.md
   - Nonlinear simulation: simulation.md
+  - Criticality: criticality.md
   - Physical inputs and atmospheres: physics.md
+  - Risk under uncertainty: risk.md
+  - Your own model: models.md
   - Scale-out and stores: scale-out.md
   - Performance: performance.md
   - Reference:
       - Sweep-file schema: reference/sweep-files.md
+      - Risk-file schema: reference/risk-files.md
       - Command line: reference/cli.md
       - Python API: reference/api.md

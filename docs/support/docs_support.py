@@ -7,30 +7,29 @@ import inspect
 import io
 
 
-def show(fig, *, width: str = "100%", alt: str = "figure") -> None:
-    """Print a matplotlib figure as an inline PNG (the page's block needs ``html="1"``)."""
+def show(fig, *, width: str = "100%", alt: str = "figure") -> str:
+    """A matplotlib figure as an inline PNG ``<img>`` (print it in a block with ``html="1"``)."""
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     data = base64.b64encode(buf.getvalue()).decode("ascii")
-    print(f'<img alt="{alt}" style="width:{width}" src="data:image/png;base64,{data}">')
+    return f'<img alt="{alt}" style="width:{width}" src="data:image/png;base64,{data}">'
 
 
-def show_png(path, *, width: str = "100%", alt: str = "figure") -> None:
-    """Print a PNG file written by tetherjax as an inline image (``html="1"``)."""
+def show_png(path, *, width: str = "100%", alt: str = "figure") -> str:
+    """A PNG file written by tetherjax as an inline ``<img>`` (print it, ``html="1"``)."""
     with open(path, "rb") as f:
         data = base64.b64encode(f.read()).decode("ascii")
-    print(f'<img alt="{alt}" style="width:{width}" src="data:image/png;base64,{data}">')
+    return f'<img alt="{alt}" style="width:{width}" src="data:image/png;base64,{data}">'
 
 
-def table(header, rows) -> None:
-    """Print a Markdown table."""
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
-    for r in rows:
-        print("| " + " | ".join(str(c) for c in r) + " |")
+def table(header, rows) -> str:
+    """A Markdown table (print it in the page's block)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
 
 
 def public_names() -> list[str]:

@@ -51,6 +51,7 @@ from ._sweep.engine import sweep as sweep  # noqa: E402
 from ._sweep.file import SweepFileError as SweepFileError  # noqa: E402
 from ._sweep.file import load_sweep_file as load_sweep_file  # noqa: E402
 from ._sweep.file import run_sweep_file as run_sweep_file  # noqa: E402
+from ._sweep import model_file as _model_file  # noqa: E402, F401  (registers model sweep files)
 from ._sweep.store import DryRun as DryRun  # noqa: E402
 from ._sweep.store import StoreMismatchError as StoreMismatchError  # noqa: E402
 from ._sweep.store import StoreStatus as StoreStatus  # noqa: E402

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import enum
 import functools
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 from .._stability.hurwitz import model_point
 from .search import DEFAULT_SAMPLES, BoundaryFlag, _chandrupatla, _count_crossings, _Sample
 

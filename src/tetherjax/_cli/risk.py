@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 _DESCRIPTION = """\
-Run a risk file (TOML, see risks/README.md): sample the uncertain inputs, classify
+Run a risk file (TOML; its format: tetherjax risk --schema): sample the uncertain inputs, classify
 every sample by the exact Routh-Hurwitz test, and print P(unstable) with its interval
 (Wilson for Monte Carlo), the stability margin λ*/λ and, with a [design] table, the
 smallest design input whose upper bound of P(unstable) meets the target.  Writes
@@ -25,7 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "risk", help="probability of instability under uncertainty, and design",
         description=_DESCRIPTION, epilog=_EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("file", metavar="FILE.toml", help="risk file")
+    parser.add_argument("file", metavar="FILE.toml", nargs="?", help="risk file")
+    parser.add_argument("--schema", action="store_true",
+                        help="print the risk-file schema (Markdown) and exit")
     parser.add_argument("-o", "--output", default="results", metavar="DIR",
                         help="output folder (default: results)")
     parser.add_argument("--samples", type=int, default=None, metavar="N",
@@ -36,6 +38,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._risk.file import run_risk_file, summary
+
+    if args.schema:
+        from .._output.schema import schema_text
+
+        print(schema_text("risk"))
+        return 0
+    if args.file is None:
+        raise ValueError("the risk file FILE.toml is missing (or use --schema)")
 
     if args.samples is not None and args.samples < 1:
         raise ValueError(f"--samples = {args.samples} must be a positive integer")

@@ -22,13 +22,15 @@ def register(subparsers) -> None:
         help="run a sweep file (TOML): NetCDF results and a stability map",
         description=(
             "Evaluate the stability of the Note's model over the parameter grid of a sweep "
-            "file (see sweeps/README.md) and write DIR/NAME.nc (NetCDF, readable with "
+            "file (its format: tetherjax sweep --schema) and write DIR/NAME.nc (NetCDF, readable with "
             "xarray.open_dataset) and DIR/NAME.png (the map)."
         ),
     )
     parser.add_argument(
-        "file", metavar="FILE.toml", help="sweep file, e.g. sweeps/paper-lambda-ea.toml"
+        "file", metavar="FILE.toml", nargs="?", help="sweep file, e.g. sweeps/paper-lambda-ea.toml"
     )
+    parser.add_argument("--schema", action="store_true",
+                        help="print the sweep-file schema (Markdown) and exit")
     parser.add_argument(
         "-o", "--output", dest="out_dir", default="results", metavar="DIR",
         help="output folder for NAME.nc and NAME.png (default: results/); existing files "
@@ -82,6 +84,14 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .._sweep.file import SweepFileError, load_sweep_file, run_sweep_file, summary
+
+    if args.schema:
+        from .._output.schema import schema_text
+
+        print(schema_text("sweep"))
+        return 0
+    if args.file is None:
+        raise SweepFileError("the sweep file FILE.toml is missing (or use --schema)")
 
     if args.distributed:
         from .._sweep.sharding import initialize_distributed

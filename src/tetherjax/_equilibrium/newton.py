@@ -17,13 +17,16 @@ finite wrong one.
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 
 NEWTON_RTOL = 1e-12
 """Cauchy termination of optimistix.Newton: the scaled step below rtol |z| + atol and

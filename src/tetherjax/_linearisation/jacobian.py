@@ -4,13 +4,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import functools
 
 import jax
 import jax.numpy as jnp
 
 from .._equilibrium.newton import equilibrium_point
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 
 
 def jacobian_point(model: Model, p: ModelParams) -> tuple[jax.Array, jax.Array]:

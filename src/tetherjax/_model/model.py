@@ -26,88 +26,14 @@ import numpy as np
 
 from .params import ParameterError
 
-Range = tuple[float, float] | tuple[float, float, bool]
-
-
-def _is_python_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _range_text(rng: Range) -> str:
-    lo, hi = rng[0], rng[1]
-    low_inclusive = rng[2] if len(rng) > 2 else True
-    return f"{'[' if low_inclusive else '('}{lo:g}, {hi:g}{']' if math.isfinite(hi) else ')'}"
-
-
-def _inside(value, rng: Range, xp=np):
-    """Elementwise: finite and inside the range (low end open where declared)."""
-    lo, hi = rng[0], rng[1]
-    low_inclusive = rng[2] if len(rng) > 2 else True
-    above = value >= lo if low_inclusive else value > lo
-    return xp.isfinite(value) & above & (value <= hi)
-
-
-@jax.tree_util.register_pytree_node_class
-class ModelParams:
-    """The parameters of a :class:`Model`, a JAX pytree: one leaf per parameter, in the
-    model's order, each a float or an array; the leaves broadcast together.  Index it
-    like a dict (``p["r"]``).  The model rides along as static data, so ``jit``,
-    ``vmap`` and ``grad`` see only the values."""
-
-    __slots__ = ("model", "_values")
-
-    def __init__(self, model: "Model", values: Mapping[str, Any]) -> None:
-        self.model = model
-        self._values = {name: values[name] for name in model.names}
-
-    # -- pytree protocol: unflattening never re-validates --
-    def tree_flatten(self):
-        return tuple(self._values[n] for n in self.model.names), self.model
-
-    @classmethod
-    def tree_unflatten(cls, model, children):
-        obj = object.__new__(cls)
-        obj.model = model
-        obj._values = dict(zip(model.names, children))
-        return obj
-
-    def __getitem__(self, name: str):
-        try:
-            return self._values[name]
-        except KeyError:
-            raise KeyError(
-                f"unknown parameter {name!r} of model {self.model.name!r}; "
-                f"parameters are {', '.join(self.model.names)}"
-            ) from None
-
-    def keys(self):
-        return self._values.keys()
-
-    def as_dict(self) -> dict[str, Any]:
-        return dict(self._values)
-
-    def replace(self, **changes: Any) -> "ModelParams":
-        """A copy with some values replaced (not re-validated)."""
-        unknown = set(changes) - set(self.model.names)
-        if unknown:
-            raise TypeError(
-                f"unknown parameter(s) {sorted(unknown)} of model {self.model.name!r}; "
-                f"parameters are {self.model.names}"
-            )
-        return ModelParams.tree_unflatten(self.model, [changes.get(n, self._values[n]) for n in self.model.names])
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return tuple(np.broadcast_shapes(*(jnp.shape(v) for v in self._values.values())))
-
-    def broadcast(self) -> "ModelParams":
-        """Every value as a float64 array of the common shape."""
-        arrays = [jnp.asarray(v, dtype=jnp.float64) for v in self.tree_flatten()[0]]
-        return ModelParams.tree_unflatten(self.model, jnp.broadcast_arrays(*arrays))
-
-    def __repr__(self) -> str:
-        body = ", ".join(f"{n}={v!r}" for n, v in self._values.items())
-        return f"{self.model.name}.params({body})"
+from .parameters import (  # noqa: F401  (re-exported)
+    ModelParams,
+    Range,
+    _inside,
+    _is_python_number,
+    _range_text,
+    pointwise,
+)
 
 
 class Model:
@@ -305,13 +231,3 @@ def _state_only(result: Any) -> jax.Array:
     """The state of an equilibrium function's result, ``x_s`` or ``(x_s, valid)``."""
     return result[0] if isinstance(result, tuple) else result
 
-
-def pointwise(fn: Callable[[ModelParams], Any], p: ModelParams) -> Any:
-    """Apply a one-point kernel ``fn(scalar params) -> pytree`` to every point of
-    ``p`` (vmapped over the flattened broadcast batch), keeping the batch shape as
-    the leading axes of every output leaf."""
-    p = p.broadcast()
-    shape = p.shape
-    flat = jax.tree.map(lambda v: v.reshape(-1), p)
-    out = jax.vmap(fn)(flat)
-    return jax.tree.map(lambda v: v.reshape(shape + v.shape[1:]), out)

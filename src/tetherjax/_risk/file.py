@@ -1,4 +1,4 @@
-"""Risk files: an uncertainty analysis described in TOML (see risks/README.md).
+"""Risk files: an uncertainty analysis described in TOML (schema: ``tetherjax risk --schema``).
 
     name = "paper-lambda-lognormal"
     samples = 1000000

@@ -18,6 +18,8 @@ Hurwitz conditions and the zeros of the test functions are unchanged).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import functools
 import itertools
 
@@ -26,7 +28,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._linearisation.jacobian import jacobian_point
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 
 BALANCE_SWEEPS = 4
 

@@ -15,12 +15,17 @@ coefficients.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import functools
 
 import jax
 import jax.numpy as jnp
 
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 from .polynomial import polynomial_point, scaled
 
 ABERTH_STEPS = 60

@@ -23,12 +23,17 @@ the band measured against eigenvalues on random polynomials of orders 2-8.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import functools
 
 import jax
 import jax.numpy as jnp
 
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 from .._spectrum.polynomial import polynomial_point, scaled
 
 KINDS = ("hopf", "fold")

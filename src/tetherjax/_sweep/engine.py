@@ -98,25 +98,24 @@ def sweep(
             (:class:`tetherjax._physics.inputs.SystemInputs`), turned into the Note's
             groups inside the jitted tiles; the operating point's quantities
             (``sub_altitude``, ``lam``, ``rho_cds_m``, ``margin``, ...) are added.
+        model: a :class:`tetherjax.Model` (e.g. ``tetherjax.models.reel``): sweep its
+            parameters through the generic engine instead (``valid``, ``stable``,
+            ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`).
 
     Returns:
         :class:`xarray.Dataset` with one dimension per axis (coordinates carry
         ``units``, ``long_name`` and ``spacing``) and the data variables
 
         - ``growth_rate`` (1/s), ``frequency`` (rad/s): the least stable mode
-          (:func:`least_stable_mode`), NaN where ``valid`` is False;
+            (:func:`least_stable_mode`), NaN where ``valid`` is False;
         - ``stable`` (bool): exact Routh-Hurwitz stability (:func:`is_stable`; over a λ
-          axis computed as ``stable_in_lambda(lambda_form(p), λ)``, bit-identical);
+            axis computed as ``stable_in_lambda(lambda_form(p), λ)``, bit-identical);
         - ``valid`` (bool): a steady state exists and the inputs are physical;
         - ``lambda_crit`` (exact λ*), ``lambda_crit_approx`` (Eq. (21)) (1/m), and the
-          steady state ``X``, ``Z``, ``l`` (m), ``tension_m`` (N/kg), ``strain``:
-          these do not depend on λ, so over a λ axis they lack the λ dimension (xarray
-          broadcasts them where needed) and are evaluated at the steady state, which
-          exists independently of λ.
-
-        model: a :class:`tetherjax.Model` (e.g. ``tetherjax.models.reel``): sweep its
-            parameters through the generic engine instead (``valid``, ``stable``,
-            ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`).
+            steady state ``X``, ``Z``, ``l`` (m), ``tension_m`` (N/kg), ``strain``:
+            these do not depend on λ, so over a λ axis they lack the λ dimension (xarray
+            broadcasts them where needed) and are evaluated at the steady state, which
+            exists independently of λ.
 
         Global attributes record the fixed parameters (``fixed_<field>``, and
         ``fixed_parameters`` as text), the swept fields and the tetherjax version.

@@ -1,4 +1,4 @@
-"""Sweep files: a parameter sweep and its map described in TOML (see sweeps/README.md).
+"""Sweep files: a parameter sweep and its map described in TOML (schema: ``tetherjax sweep --schema``).
 
     name = "paper-lambda-ea"
     [fixed]                 # Params fields held constant; the rest take the Note's values
@@ -33,7 +33,7 @@ import time
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -148,14 +148,34 @@ def is_system_sweep(data: Mapping[str, Any]) -> bool:
     return any(key in data for key in DELEGATE_TABLES)
 
 
+class SweepKind(NamedTuple):
+    """Another kind of sweep file, marked by a top-level key (``model``: a user's
+    :class:`tetherjax.Model`, registered by :mod:`tetherjax._sweep.model_file`)."""
+
+    parse: Any  # (path, data, text) -> SweepSpec
+    run: Any  # (path, data, text, out_dir, quiet, chunk_size, store, devices) -> SweepRun
+
+
+SWEEP_KINDS: dict[str, SweepKind] = {}
+"""Sweep-file kinds by their marking key.  Their modules register themselves (and
+import this one), so this module never imports them: no import cycle."""
+
+
+def register_sweep_kind(key: str, kind: SweepKind) -> None:
+    SWEEP_KINDS[key] = kind
+
+
+def _sweep_kind(data: Mapping[str, Any]) -> SweepKind | None:
+    return next((kind for key, kind in SWEEP_KINDS.items() if key in data), None)
+
+
 def load_sweep_file(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep file of the Note's groups (see the module docstring)."""
+    """Read and validate a sweep file (see the module docstring)."""
     path = Path(path)
     text, data = read_sweep_toml(path)
-    if "model" in data:  # a user's tetherjax.Model (tetherjax._sweep.model_file)
-        from .model_file import parse_model_sweep
-
-        return parse_model_sweep(Path(path), data, text)[1]
+    kind = _sweep_kind(data)
+    if kind is not None:  # e.g. a user's tetherjax.Model (tetherjax._sweep.model_file)
+        return kind.parse(path, data, text)
     return parse_sweep(data, path, text)
 
 
@@ -565,12 +585,9 @@ def run_sweep_file(
     path = Path(path)
     out_dir = Path(out_dir)
     text, data = read_sweep_toml(path)
-    if "model" in data:  # a user's tetherjax.Model: tetherjax._sweep.model_file
-        if store is not None or devices is not None:
-            raise SweepFileError(f"{path}: --store and --devices are not supported for model sweeps yet")
-        from .model_file import run_model_sweep_file
-
-        return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size)
+    kind = _sweep_kind(data)
+    if kind is not None:  # e.g. a user's tetherjax.Model: tetherjax._sweep.model_file
+        return kind.run(path, data, text, out_dir, quiet, chunk_size, store, devices)
     spec = parse_sweep(data, path, text)
     replaced = check_destinations_and_memory(spec, out_dir, store, chunk_size, devices)
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}

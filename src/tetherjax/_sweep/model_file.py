@@ -12,10 +12,12 @@ from typing import Any
 from .file import (
     NAME_PATTERN,
     SweepFileError,
+    SweepKind,
     SweepRun,
     _Checker,
     _parse_axis,
     _parse_plot,
+    register_sweep_kind,
     write_netcdf,
 )
 
@@ -128,3 +130,14 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
     png_path = out_dir / f"{name}.png"
     plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
     return SweepRun(ds, nc_path, png_path, seconds)
+
+
+def _run(path: Path, data: dict[str, Any], text: str, out_dir: Path, quiet: bool,
+         chunk_size: Any, store: Any, devices: Any) -> SweepRun:
+    if store is not None or devices is not None:
+        raise SweepFileError(f"{path}: --store and --devices are not supported for model sweeps yet")
+    return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size)
+
+
+register_sweep_kind("model", SweepKind(
+    parse=lambda path, data, text: parse_model_sweep(Path(path), data, text)[1], run=_run))

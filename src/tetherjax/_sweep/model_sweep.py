@@ -16,13 +16,16 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model.model import Model, ModelParams, pointwise
+from .._model.parameters import ModelParams, pointwise
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .._model.model import Model
 from .._spectrum.polynomial import polynomial_point
 from .._spectrum.roots import eigenvalues_point
 from .._stability.hurwitz import is_hurwitz, model_point
@@ -62,7 +65,7 @@ def _check(model: Model, axes, fixed, quantities):
     for n in values:
         single = dict(model.defaults)
         single[n] = probe[n]
-        from .._model.model import _inside, _range_text  # noqa: PLC0415
+        from .._model.parameters import _inside, _range_text  # noqa: PLC0415
         from .._model.params import ParameterError  # noqa: PLC0415
 
         if not bool(_inside(probe[n], model.ranges[n], np)):
@@ -157,7 +160,8 @@ def model_sweep(
     import xarray as xr
 
     from .. import __version__
-    from .engine import _progress, infer_spacing
+    from .grid import infer_spacing
+    from .tiles import _progress
 
     axes, fixed_values, wanted = _check(model, axes, fixed, quantities)
     names = tuple(axes)

@@ -1,5 +1,5 @@
 """Sweep files over physical inputs: the part of the one sweep-file schema
-(sweeps/README.md) that a file with an ``[atmosphere]`` table uses.
+(``tetherjax sweep --schema``) that a file with an ``[atmosphere]`` table uses.
 
 Such a file sweeps System and atmosphere inputs instead of the Note's groups; it runs
 through the same engine, tiles, stores, sharding and dry runs as every sweep, through
