@@ -25,7 +25,7 @@ from .._model.parameters import ModelParams, pointwise
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
 from .._stability.hurwitz import model_point
-from .search import DEFAULT_SAMPLES, BoundaryFlag, _chandrupatla, _count_crossings, _Sample
+from .search import DEFAULT_SAMPLES, BoundaryFlag, _chandrupatla, _count_crossings, _Sample, boundary_flag
 
 
 class BoundaryKind(enum.IntEnum):
@@ -116,13 +116,7 @@ def _solve(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> Mod
     solvable = one & (kind != BoundaryKind.NONE)
     root, converged = _chandrupatla(g, scan.a, scan.b, fa, fb, solvable)
     converged = converged & jnp.isfinite(root) & solvable
-    flag = jnp.select(
-        [~bracket_ok | scan.bad_input, scan.no_steady_state, scan.count == 0, scan.count > 1, ~converged],
-        [int(f) for f in (BoundaryFlag.INVALID_INPUT, BoundaryFlag.NO_STEADY_STATE,
-                          BoundaryFlag.NO_CROSSING, BoundaryFlag.SEVERAL_CROSSINGS,
-                          BoundaryFlag.NOT_CONVERGED)],
-        default=int(BoundaryFlag.OK),
-    ).astype(jnp.int32)  # fmt: skip
+    flag = boundary_flag(bracket_ok, scan, converged)
     ok = flag == BoundaryFlag.OK
     return ModelBoundary(
         value=jnp.where(ok, root, jnp.nan),

@@ -360,19 +360,7 @@ def _solve(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
     # With drag, a3 > 0 and a0 > 0 on the whole domain, so a change of is_stable is a
     # sign change of Δ3; anything else (no drag at an end) is not solved.
     converged = converged & jnp.isfinite(root) & (jnp.sign(fa) != jnp.sign(fb))
-    flag = jnp.select(
-        [
-            ~bracket_ok | scan.bad_input,
-            scan.no_steady_state,
-            scan.count == 0,
-            scan.count > 1,
-            ~converged,
-        ],
-        [int(f) for f in (BoundaryFlag.INVALID_INPUT, BoundaryFlag.NO_STEADY_STATE,
-                          BoundaryFlag.NO_CROSSING, BoundaryFlag.SEVERAL_CROSSINGS,
-                          BoundaryFlag.NOT_CONVERGED)],
-        default=int(BoundaryFlag.OK),
-    ).astype(jnp.int32)  # fmt: skip
+    flag = boundary_flag(bracket_ok, scan, converged)
     ok = flag == BoundaryFlag.OK
     return Boundary(
         value=jnp.where(ok, root, jnp.nan),
@@ -381,6 +369,20 @@ def _solve(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
         stable_below=ok & scan.stable_a,
     )
 
+
+
+def boundary_flag(bracket_ok: jax.Array, scan: Any, converged: jax.Array) -> jax.Array:
+    """The int32 :class:`BoundaryFlag` of a boundary solve, the first failure that
+    applies: a bad bracket or input, no steady state on the sampling grid, no change of
+    stability, several, or a solve that did not converge (shared by the Note's fast
+    path and :mod:`tetherjax._boundary.model_search`)."""
+    return jnp.select(
+        [~bracket_ok | scan.bad_input, scan.no_steady_state, scan.count == 0, scan.count > 1, ~converged],
+        [int(f) for f in (BoundaryFlag.INVALID_INPUT, BoundaryFlag.NO_STEADY_STATE,
+                          BoundaryFlag.NO_CROSSING, BoundaryFlag.SEVERAL_CROSSINGS,
+                          BoundaryFlag.NOT_CONVERGED)],
+        default=int(BoundaryFlag.OK),
+    ).astype(jnp.int32)  # fmt: skip
 
 # The solve is compiled on its own and called on stop_gradient'ed inputs, so that
 # value and gradient evaluations share one compiled solve; the implicit derivative is
