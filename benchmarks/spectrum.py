@@ -9,6 +9,7 @@ memory (resident-set high-water mark) are its own.  Side by side in every child,
 same random parameter points (the Note's three groups, other fields the Note's):
 
   tetherjax.eigenvalues   all four eigenvalues, elementwise quartic kernel
+  ... out=                the same, written into the previous result's memory (donated)
   tetherjax.growth_rate   largest real part
   tetherjax.is_stable     Routh-Hurwitz, elementwise over random points
   numpy.linalg.eigvals    stacked (N, 4, 4) state matrices, LAPACK   (N <= --baseline-max)
@@ -38,7 +39,7 @@ HERE = Path(__file__).resolve().parent
 CHUNK = 1 << 22
 
 
-def _timed(fn, *args, repeats=3):
+def _timed(fn, *args, repeats=5):
     """(first-call seconds including compilation, median steady seconds).  Compile
     time is reported as first call minus a steady call, clamped at zero (timer noise
     can exceed the compile time of a tiny program)."""
@@ -87,6 +88,16 @@ def child(n: int, baseline_max: int, loop_n: int, grid: int) -> dict:
     ):
         first, run = _timed(fn, p)
         rows[name] = {"compile_s": max(first - run, 0.0), "run_s": run * calls}
+    # The same eigenvalues written into the previous result's memory (out=, donated):
+    # no fresh 64-MB output for the operating system to map and zero at each call.
+    held = [tj.eigenvalues(p)]
+
+    def reusing(q):
+        held.append(tj.eigenvalues(q, out=held.pop()))
+        return held[-1]
+
+    first, run = _timed(reusing, p)
+    rows["tetherjax.eigenvalues out="] = {"compile_s": max(first - run, 0.0), "run_s": run * calls}
     # Accuracy against LAPACK on (a sample of) the same points.
     sample = min(chunk, 200_000)
     ps = jax.tree.map(lambda x: x[:sample], p)

@@ -314,3 +314,29 @@ def test_elementwise_kernels_on_inputs_sharded_over_devices(tmp_path):
                          env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith("ok")
+
+
+def test_eigenvalues_into_a_donated_buffer():
+    """``out=``: the result is the same, bit for bit, written into the donated array's
+    memory (which is then deleted); a wrong or spent ``out`` is refused by name; under
+    jit or grad ``out`` is ignored."""
+    p = random_params(np.random.default_rng(11), 500)
+    ref = np.asarray(tj.eigenvalues(p))
+    held = tj.eigenvalues(p)
+    for _ in range(3):
+        spent = held
+        held = tj.eigenvalues(p, out=spent)
+        assert spent.is_deleted()
+        np.testing.assert_array_equal(np.asarray(held), ref)
+    with pytest.raises(ValueError, match="out: the array has been deleted"):
+        tj.eigenvalues(p, out=spent)
+    for wrong in (jnp.zeros((3, 4), jnp.complex128), jnp.zeros(p.shape + (4,), jnp.float64),
+                  np.zeros(p.shape + (4,), np.complex128)):
+        with pytest.raises(ValueError, match=r"out: expected a jax.Array complex128\[500, 4\]"):
+            tj.eigenvalues(p, out=wrong)
+    traced = jax.jit(lambda q, o: tj.eigenvalues(q, out=o))(p, held)
+    np.testing.assert_array_equal(np.asarray(traced), ref)
+    assert not held.is_deleted()
+    grad = jax.grad(lambda lam: jnp.real(tj.eigenvalues(tj.Params.paper(lam=lam, ea_m=20.0),
+                                                         out=jnp.zeros((4,), jnp.complex128))[2]))(1.5e-4)
+    assert np.isfinite(grad)

@@ -19,7 +19,7 @@ then refines it by Newton steps, all of them multiplies and adds:
 - :func:`reciprocal`: 1/x by r ← r (2 - x r), four steps and a final correction
   r + r (1 - x r).  Correctly rounded on 2·10⁵ log-uniform points of [1e-300, 1e300]
   (tests/test_arithmetic.py).
-- :func:`sqrt`: 1/sqrt(x) by y ← y (3/2 - x y²/2), four steps, then the Heron
+- :func:`sqrt`: 1/sqrt(x) by y ← y (3/2 - x y²/2), three steps, then the Heron
   correction s + y (x - s²)/2 of s = x y: relative error below 3.4e-16 (two units in
   the last place at most, 99.4 % correctly rounded).
 - :func:`cube_root`: x^(1/3) from the exponent divided by three and four Newton
@@ -43,8 +43,22 @@ _RECIPROCAL_MAGIC = 0x7FDE623822FC16E6
 _RSQRT_MAGIC = 0x5FE6EB50C7B537A9
 _INVERSE_CBRT_MAGIC = 0x553EF0FF289DD796
 
+_RECIPROCAL_STEPS = 4
+"""Newton steps of the reciprocal: the bit-pattern guess is within 5.1e-2 and each step
+squares the error (4.2e-11 after three, the rounding after four), so that the final
+correction rounds correctly."""
+_UNCHECKED_RECIPROCAL_STEPS = 3
+"""Newton steps of :func:`unchecked_reciprocal`: 4.2e-11 after three, 1.8e-21 after
+the final correction: within one unit in the last place (not always correctly
+rounded)."""
+_RSQRT_STEPS = 3
+"""Newton steps of 1/sqrt: the guess is within 3.4e-2, three steps give 3.3e-11, the
+Heron correction of sqrt squares that error (its term x - s² must not be subnormal:
+arguments below _SQRT_TINY are scaled first)."""
+
 _TINY = 2.0**-1000  # below: scaled up before the bit trick (subnormal range)
 _HUGE = 2.0**1000  # above: scaled down (1/x would be subnormal)
+_SQRT_TINY = 2.0**-900  # below: sqrt's argument scaled up (Heron's term would be subnormal)
 
 
 def _bits(x: jax.Array) -> jax.Array:
@@ -55,10 +69,10 @@ def _float(b: jax.Array) -> jax.Array:
     return lax.bitcast_convert_type(b, jnp.float64)
 
 
-def _reciprocal_normal(a: jax.Array) -> jax.Array:
+def _reciprocal_normal(a: jax.Array, steps: int = _RECIPROCAL_STEPS) -> jax.Array:
     """1/a for a positive, normal a whose reciprocal is normal."""
     r = _float(jnp.int64(_RECIPROCAL_MAGIC) - _bits(a))
-    for _ in range(4):
+    for _ in range(steps):
         r = r * (2.0 - a * r)
     return r + r * (1.0 - a * r)
 
@@ -67,7 +81,7 @@ def _sqrt_normal(x: jax.Array) -> jax.Array:
     """sqrt(x) for x = 0 or a positive, normal x: 1/sqrt(x) by Newton, then Heron."""
     y = _float(jnp.int64(_RSQRT_MAGIC) - (_bits(x) >> 1))
     half = 0.5 * x
-    for _ in range(4):
+    for _ in range(_RSQRT_STEPS):
         y = y * (1.5 - half * y * y)
     s = x * y
     return s + 0.5 * y * (x - s * s)
@@ -107,10 +121,11 @@ def reciprocal(x: jax.Array) -> jax.Array:
 def unchecked_reciprocal(x: jax.Array) -> jax.Array:
     """1/x for finite, nonzero x of normal range (|x| in [2^-1000, 2^1000]): the
     Newton iteration of :func:`reciprocal` without its special-value selects, half
-    the operations.  Other inputs give unspecified values (NaN stays NaN): for
+    the operations and one Newton step fewer: within one unit in the last place,
+    not always correctly rounded.  Other inputs give unspecified values (NaN stays NaN): for
     results that are verified afterwards, like the split of the quartic, whose
     residual is checked."""
-    r = _reciprocal_normal(jnp.abs(x))
+    r = _reciprocal_normal(jnp.abs(x), _UNCHECKED_RECIPROCAL_STEPS)
     return jnp.where(x < 0, -r, r)
 
 
@@ -118,7 +133,7 @@ def unchecked_reciprocal(x: jax.Array) -> jax.Array:
 def sqrt(x: jax.Array) -> jax.Array:
     """Square root (NaN below 0, like ``jnp.sqrt``; 0 at 0, inf at inf)."""
     x = jnp.asarray(x, dtype=jnp.float64)
-    small = x < _TINY
+    small = x < _SQRT_TINY
     s = _sqrt_normal(jnp.where(small, x * 2.0**128, x))  # subnormals: sqrt(x 2^128) 2^-64
     s = jnp.where(small, s * 2.0**-64, s)
     s = jnp.where(x == 0, x, jnp.where(x == jnp.inf, jnp.inf, s))
@@ -127,8 +142,9 @@ def sqrt(x: jax.Array) -> jax.Array:
 
 @_with_derivative(lambda x, s: 0.5 * reciprocal(s))
 def unchecked_sqrt(x: jax.Array) -> jax.Array:
-    """sqrt(x) for x = 0 or x >= 2^-1000 finite: :func:`sqrt` without its
-    special-value selects (see :func:`unchecked_reciprocal`)."""
+    """sqrt(x) for x = 0 or x >= 2^-900 finite: :func:`sqrt` without its
+    special-value selects (see :func:`unchecked_reciprocal`); below 2^-900 within
+    3.3e-11 relative."""
     return _sqrt_normal(x)
 
 

@@ -21,12 +21,15 @@ that the whole kernel — steady state, stiffness-scaled coefficients, split, ro
 is ONE fusion that XLA:CPU also splits over all cores; its result is written once
 (:func:`tetherjax._numerics.fusion.materialised`) and the guard's test reads it.
 The kernels are compiled with 512-bit vectors on CPU
-(:mod:`tetherjax._numerics.compilation`).  ``growth_rate`` is one fusion of ~1400
-operations (~1000 flops) per point reading 56 B and writing 8 B; ``eigenvalues`` adds
+(:mod:`tetherjax._numerics.compilation`).  ``growth_rate`` is one fusion of ~1220
+operations (~800 flops) per point reading 56 B and writing 8 B; ``eigenvalues`` adds
 two small passes (the fast factor from two terms of the fields,
 :func:`~tetherjax._spectrum.coefficients.fast_factor_terms`, and the four roots on
-the trailing axis) and writes 64 B per point.  No tiles, no gather, no prefix sum: the
-kernels work on inputs of any shape and sharding, bit-identical across batch sizes.
+the trailing axis, the one place where the hardware sqrt and divide serve) and writes
+64 B per point — into the memory of a donated earlier result if ``out=`` is given
+(a fresh 64-MB array costs the operating system's page faults at every call).  No
+tiles, no gather, no prefix sum: the kernels work on inputs of any shape and
+sharding, bit-identical across batch sizes.
 
 """
 
@@ -89,13 +92,19 @@ __all__ = [
 def _quadratic_root(p: jax.Array, q: jax.Array, first: jax.Array) -> jax.Array:
     """A root of σ² + p σ + q: where ``first``, the one of positive imaginary part
     (of a real pair: the one of larger magnitude), elsewhere the other; a real pair
-    is computed without cancellation."""
+    is computed without cancellation.
+
+    The hardware square root and division serve here: this is the last pass of the
+    kernels that call it (nothing downstream for XLA to split), and on the trailing
+    axis of four, where XLA:CPU vectorises four lanes, they cost less than the Newton
+    iterations of :mod:`tetherjax._numerics.arithmetic` (measured: the roots pass of
+    ``eigenvalues`` 16 → 12 ms at 10⁶ points)."""
     half = -0.5 * p
     disc = 0.25 * p * p - q
     oscillating = disc < 0
-    root_disc = sqrt(jnp.abs(disc))
+    root_disc = jnp.sqrt(jnp.abs(disc))
     big = half - jnp.where(p >= 0, root_disc, -root_disc)
-    small = jnp.where(big == 0, 0.0, q * reciprocal(jnp.where(big == 0, 1.0, big)))
+    small = jnp.where(big == 0, 0.0, q / jnp.where(big == 0, 1.0, big))
     re = jnp.where(oscillating, half, jnp.where(first, big, small))
     # NaN factors (no steady state) give NaN in both parts, not NaN + 0j.
     im = jnp.where(oscillating, jnp.where(first, root_disc, -root_disc), jnp.where(disc == disc, 0.0, jnp.nan))
@@ -235,18 +244,48 @@ def _eigenvalues_of_fields_jvp(primals, tangents):
 
 
 @kernel_jit
-def eigenvalues(p: Params) -> jax.Array:
+def _eigenvalues(p: Params) -> jax.Array:
+    return _eigenvalues_of_fields(*_fields(p))
+
+
+@kernel_jit(donate_argnames="out", keep_unused=True)
+def _eigenvalues_into(p: Params, out: jax.Array) -> jax.Array:
+    # ``out`` is not read: its buffer is donated and XLA writes the result into it.
+    del out
+    return _eigenvalues_of_fields(*_fields(p))
+
+
+def eigenvalues(p: Params, out: jax.Array | None = None) -> jax.Array:
     """Eigenvalues of the state matrix of Eqs. (15)-(16), without eigenvectors.
 
     Args:
         p: parameters; fields broadcast together.
+        out: optional complex128 array of shape ``p.shape + (4,)`` whose memory
+            receives the result (typically the previous call's result, no longer
+            needed).  It is *donated*: deleted by the call, its buffer reused.  A
+            fresh 10⁶-point result is 64 MB, which the operating system maps and
+            zeroes at every call; reusing one saves that (measured in
+            benchmarks/README.md: 53 → 38 ms at 10⁶ points).  Ignored under
+            ``jit``, ``vmap`` or ``grad`` (the caller's compilation decides).
 
     Returns:
         Complex array of shape ``p.shape + (4,)`` (1/s): the fast (mostly radial) mode's
         pair, then the slow (mostly along-track) mode's, each with its root of positive
         imaginary part first.  NaN where no steady state exists.
     """
-    return _eigenvalues_of_fields(*_fields(p))
+    if out is None or isinstance(out, jax.core.Tracer) or any(
+            isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(p)):
+        return _eigenvalues(p)
+    shape = tuple(p.shape) + (4,)
+    if not isinstance(out, jax.Array) or out.shape != shape or out.dtype != jnp.complex128:
+        got = f"{type(out).__name__} {getattr(out, 'dtype', '')}{list(getattr(out, 'shape', ()))}"
+        raise ValueError(f"out: expected a jax.Array complex128{list(shape)} (the parameters' shape + (4,)), got {got}")
+    if out.is_deleted():
+        raise ValueError("out: the array has been deleted (already donated to an earlier call)")
+    return _eigenvalues_into(p, out)
+
+
+eigenvalues.lower = _eigenvalues.lower  # type: ignore[attr-defined]  # the compiled kernel, for inspection
 
 
 # ------------------------------------------------------ least stable mode

@@ -88,15 +88,19 @@ def _undamped_slow_start(c: ScaledPolynomial) -> tuple[jax.Array, jax.Array]:
     as (σ² ± u σ + v) with v = sqrt(c0/μ), u² = 2 v - c2/μ.
     """
     mu, a3, c2, c1, c0 = c
-    disc = c2 * c2 - 4.0 * mu * c0
+    four_mu_c0 = 4.0 * mu * c0
+    disc = c2 * c2 - four_mu_c0
     separated = disc > 0
-    beta = 0.5 * (c2 + _sqrt(jnp.where(separated, disc, 0.0)))
-    q_s = c0 * _rcp(jnp.where(beta == 0, 1.0, beta))
+    # The two cases share a square root, sqrt(disc) or sqrt(4 μ c0) = 2 μ v, and a
+    # reciprocal, 1/β or 1/μ (each case uses one of the pair: half the work).
+    root = _sqrt(jnp.where(separated, disc, jnp.maximum(four_mu_c0, 0.0)))
+    beta = 0.5 * (c2 + root)
+    inverse = _rcp(jnp.where(separated, jnp.where(beta == 0, 1.0, beta), mu))
+    q_s = c0 * inverse
     gap = beta - mu * q_s
     p_s = (c1 - mu * a3 * q_s) * _rcp(jnp.where(gap == 0, 1.0, gap))
-    inv_mu = _rcp(mu)
-    v = _sqrt(jnp.where(separated, 1.0, jnp.maximum(c0 * inv_mu, 0.0)))
-    u = _sqrt(jnp.where(separated, 0.0, jnp.maximum(2.0 * v - c2 * inv_mu, 0.0)))
+    v = 0.5 * root * inverse
+    u = _sqrt(jnp.where(separated, 0.0, jnp.maximum(2.0 * v - c2 * inverse, 0.0)))
     return jnp.where(separated, p_s, 0.5 * a3 - u), jnp.where(separated, q_s, v)
 
 
@@ -166,12 +170,15 @@ def _largest_cubic_root_fast(c2: jax.Array, c1: jax.Array, c0: jax.Array) -> jax
     q = (2.0 * shift * shift - c1) * shift + c0
     three_real = 4.0 * p * p * p + 27.0 * q * q < 0  # implies p < 0
     p_neg = jnp.where(three_real, p, -1.0)
-    r = 2.0 * _sqrt(-p_neg * (1.0 / 3.0))
-    cos_arg = jnp.clip(3.0 * q * _rcp(p_neg * r), -1.0, 1.0)
+    # The trigonometric and Cardano's forms share one square root and one reciprocal
+    # (each element uses one form): r/2 or the discriminant's root; 1/(p r) or 1/(3 u).
+    root = _sqrt(jnp.where(three_real, -p_neg * (1.0 / 3.0), 0.25 * q * q + p * p * p * (1.0 / 27.0)))
+    r = 2.0 * root
+    u = cube_root(-0.5 * q + jnp.where(q <= 0, root, -root))
+    inverse = _rcp(jnp.where(three_real, p_neg * r, 3.0 * jnp.where(u == 0, 1.0, u)))
+    cos_arg = jnp.clip(3.0 * q * inverse, -1.0, 1.0)
     t_trig = r * _cos_third_arccos(cos_arg)
-    root_disc = _sqrt(jnp.where(three_real, 0.0, 0.25 * q * q + p * p * p * (1.0 / 27.0)))
-    u = cube_root(-0.5 * q + jnp.where(q <= 0, root_disc, -root_disc))
-    t_card = u - p * _rcp(3.0 * jnp.where(u == 0, 1.0, u))
+    t_card = u - p * inverse
     m = jnp.where(three_real, t_trig, t_card) - shift
     for _ in range(CUBIC_STEPS):
         value = ((m + c2) * m + c1) * m + c0
