@@ -74,7 +74,9 @@ def test_materialised_is_the_identity_bit_for_bit():
     out = np.asarray(jax.jit(materialised)(x))
     assert out.tobytes() == np.asarray(x).tobytes()
     z = jax.lax.complex(x, x[::-1])
-    np.testing.assert_array_equal(np.asarray(jax.jit(materialised)(z)), np.asarray(z))
+    assert np.asarray(jax.jit(materialised)(z)).tobytes() == np.asarray(z).tobytes()
+    marked = jax.lax.complex(jnp.full(3, np.finfo(np.float64).max), jnp.array([np.inf, -np.inf, np.nan]))
+    assert np.asarray(jax.jit(materialised)(marked)).tobytes() == np.asarray(marked).tobytes()  # no NaN from inf
     assert materialised(jnp.array([True, False])).dtype == jnp.bool_
 
 
@@ -101,3 +103,63 @@ def test_kernel_jit_at_top_level_and_under_transformations():
     np.testing.assert_allclose(jax.jit(lambda y: f(y) + 1.0)(x), 2 * np.sin(np.asarray(x)) + 1.0)
     np.testing.assert_allclose(jax.vmap(jax.grad(lambda y: f(y)))(x), 2 * np.cos(np.asarray(x)))
     assert "HloModule" in f.lower(x).compile().as_text()
+
+
+def test_first_stage_programs_keep_their_temporaries_small():
+    """The top-level kernels run the main path alone first (split.two_stage): its
+    program's temporaries are the slow and fast factors (32 B per point), not the
+    guard's working memory, which XLA:CPU would otherwise allocate (and the operating
+    system map and zero) at every call."""
+    from tetherjax._spectrum import quartic
+
+    n = 4096
+    p = tj.Params.paper(lam=np.full(n, 1e-5)).broadcast()
+    first = quartic._eigenvalues_first_only.lower(p).compile().memory_analysis().temp_size_in_bytes
+    guarded = quartic._eigenvalues.lower(p).compile().memory_analysis().temp_size_in_bytes
+    assert first <= 40 * n < 3 * 40 * n <= guarded
+    assert quartic._growth_rate_first.lower(p).compile().memory_analysis().temp_size_in_bytes <= 2 * n
+
+
+_INTERLEAVE_SCRIPT = r"""
+import json, os, sys
+import numpy as np
+if sys.argv[2] == "started":
+    import jax, jax.numpy as jnp
+    jnp.ones(1).block_until_ready()
+import tetherjax as tj
+from tetherjax._numerics.compilation import interleaving
+sys.path.insert(0, sys.argv[1])
+from tests.domain import random_params
+p = random_params(np.random.default_rng(3), 3001, near_edge=True)
+out = {k: np.asarray(f(p)).tobytes().hex() for k, f in (("g", tj.growth_rate), ("e", tj.eigenvalues), ("s", tj.is_stable))}
+print(json.dumps({"state": interleaving(), "flags": os.environ.get("XLA_FLAGS", ""), **out}))
+"""
+
+
+def test_interleaving_is_requested_before_jax_starts_and_changes_no_bit():
+    """``import tetherjax`` adds LLVM's vector interleaving to XLA_FLAGS when JAX has
+    not started its backend (and the user has not opted out or set LLVM options of
+    their own); the kernels' results are the same bits with it and without."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "TETHERJAX_XLA_TUNING")}
+
+    def run(mode="fresh", **env):
+        out = subprocess.run([sys.executable, "-c", _INTERLEAVE_SCRIPT, root, mode], capture_output=True, text=True,
+                             env={**base, "TETHERJAX_CACHE_DIR": "off", **env}, timeout=600)
+        assert out.returncode == 0, out.stderr[-2000:]
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    on, off, late = run(), run(TETHERJAX_XLA_TUNING="0"), run("started")
+    assert on["state"].startswith("on") and "-force-vector-interleave=4" in on["flags"]
+    assert off["state"].startswith("off") and "interleave" not in off["flags"]
+    assert late["state"].startswith("not applied") and "interleave" not in late["flags"]
+    own = run(XLA_FLAGS="--xla_backend_extra_options=-force-vector-interleave=2")
+    assert own["state"].startswith("left to the user") and own["flags"].count("interleave") == 1
+    for key in ("g", "e", "s"):
+        assert on[key] == off[key] == late[key] == own[key]

@@ -340,3 +340,32 @@ def test_eigenvalues_into_a_donated_buffer():
     grad = jax.grad(lambda lam: jnp.real(tj.eigenvalues(tj.Params.paper(lam=lam, ea_m=20.0),
                                                          out=jnp.zeros((4,), jnp.complex128))[2]))(1.5e-4)
     assert np.isfinite(grad)
+
+
+def test_top_level_two_stage_call_matches_the_guarded_program(monkeypatch):
+    """A top-level call runs the main path alone and the guarded program only where an
+    element failed (split.two_stage): either way every element gets the guarded
+    program's bits — here on points near the domain's edges, and with a zero split
+    tolerance, where every element fails and the guard answers."""
+    import tetherjax._spectrum.split as split
+
+    p = random_params(np.random.default_rng(21), 700, near_edge=True)
+    kernels = [tj.eigenvalues, tj.growth_rate, lambda q: tj.least_stable_mode(q).frequency]
+    for kernel in kernels:
+        np.testing.assert_array_equal(np.asarray(kernel(p)), np.asarray(jax.jit(kernel)(p)))
+    monkeypatch.setattr(split, "SPLIT_TOLERANCE", -1.0)
+    jax.clear_caches()
+    try:
+        q = random_params(np.random.default_rng(22), 333)
+        valid = np.asarray(tj.equilibrium(q).valid)
+        assert valid.sum() > 300
+        for kernel in kernels:
+            forced = np.asarray(kernel(q))
+            np.testing.assert_array_equal(forced, np.asarray(jax.jit(kernel)(q)))
+            assert np.isfinite(forced[valid]).all() and np.isnan(forced[~valid]).all()
+        lapack = np.linalg.eigvals(np.asarray(tj.state_matrix(q))[valid])
+        ours = np.asarray(tj.eigenvalues(q))[valid]
+        assert (_match_error(ours, lapack) / np.abs(lapack).max(axis=1)).max() < 1e-9
+    finally:
+        monkeypatch.undo()
+        jax.clear_caches()

@@ -3,7 +3,9 @@ atmosphere (Onoda & Watanabe), as differentiable, batched JAX kernels.
 
 Importing tetherjax switches JAX to float64 (``jax_enable_x64``): the real parts that
 decide stability are 1e-3..1e-5 of the imaginary parts, which single precision cannot
-resolve.
+resolve.  If JAX has not started its backend yet, it also asks XLA:CPU for interleaved
+vector loops (``XLA_FLAGS``; about 2x faster kernels, the same bits; opt out with
+``TETHERJAX_XLA_TUNING=0``; see :func:`tetherjax._numerics.compilation.interleaving`).
 """
 
 import importlib.metadata as _metadata
@@ -11,6 +13,12 @@ import importlib.metadata as _metadata
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
+
+# Before anything starts JAX's backend: interleaved vector loops for the kernels
+# (XLA reads LLVM options only from XLA_FLAGS; see tetherjax._numerics.compilation).
+from ._numerics.compilation import request_interleaving as _request_interleaving  # noqa: E402
+
+_request_interleaving()
 
 from ._model.dynamics import vector_field as vector_field  # noqa: E402
 from ._equilibrium.steady_state import Equilibrium as Equilibrium  # noqa: E402

@@ -19,7 +19,7 @@ def materialised(out: jax.Array) -> jax.Array:
 
     A division is "expensive" for XLA and is never duplicated into several
     consumers: dividing by one — a one the compiler cannot see, computed from ``out``
-    itself (``x == x or x != x``), complex for complex arrays — is exact and makes
+    itself (``x == x or x != x``), each part of a complex array separately — is exact and makes
     ``out`` a fusion's single output, written once and read by every consumer.
     (``lax.optimization_barrier`` does not do this: XLA:CPU removes it before fusion.)
     """
@@ -27,8 +27,11 @@ def materialised(out: jax.Array) -> jax.Array:
     if not jnp.issubdtype(out.dtype, jnp.inexact):
         return out
     re = jnp.real(out)
-    one = (re == re) | (re != re)  # True everywhere, NaN included: nothing to fold
-    return out / one.astype(out.dtype)
+    one = ((re == re) | (re != re)).astype(re.dtype)  # True everywhere, NaN included: nothing to fold
+    if jnp.issubdtype(out.dtype, jnp.complexfloating):
+        # Each part by a real one: a complex division would turn (x + inf j) into NaN.
+        return jax.lax.complex(re / one, jnp.imag(out) / one)
+    return out / one
 
 
 __all__ = ["materialised"]

@@ -44,7 +44,7 @@ import jax.numpy as jnp
 from .._linearisation.state_matrix import state_matrix
 from .._model.params import FIELDS, Params
 from .._numerics.arithmetic import reciprocal, sqrt
-from .._numerics.compilation import kernel_jit
+from .._numerics.compilation import kernel_jit, traced
 from .._numerics.fusion import materialised
 from .coefficients import (
     Polynomial,
@@ -67,6 +67,8 @@ from .split import (
     pack,
     scaled_split,
     split_quartic,
+    two_stage,
+    unguarded,
     with_guard,
 )
 
@@ -211,13 +213,10 @@ _PAIR = (0.0, 0.0, 1.0, 1.0)  # per column of the result: fast (0) or slow (1) p
 _SIGN = (1.0, -1.0, 1.0, -1.0)  # per column: the root of positive (+) or negative imaginary part
 
 
-@jax.custom_jvp
-def _eigenvalues_of_fields(*fields: jax.Array) -> jax.Array:
-    # Three passes, each one XLA fusion with one output: the slow factor (the main
-    # path, guarded); the fast factor from it and two terms of the fields
-    # (coefficients.fast_factor_terms: no second steady state); the four roots.
-    slow = with_guard(partial(_slow_factor_of, main_slow_factor), partial(_slow_factor_of, guard_slow_factor),
-                      *fields)
+def _eigenvalues_from_slow(slow: jax.Array, fields: tuple[jax.Array, ...]) -> jax.Array:
+    # Two passes after the slow factor, each one XLA fusion with one output: the fast
+    # factor from it and two terms of the fields (coefficients.fast_factor_terms: no
+    # second steady state); the four roots.
     p_s, q_s = jnp.real(slow), jnp.imag(slow)
     a3, c2_over_mu = fast_factor_terms(Params.tree_unflatten(None, fields))
     p_f = a3 - p_s
@@ -235,6 +234,14 @@ def _eigenvalues_of_fields(*fields: jax.Array) -> jax.Array:
     omega = last(fields[_OMEGA])
     # NaN factors (invalid points) give NaN roots.
     return jax.lax.complex(jnp.real(roots) * omega, jnp.imag(roots) * omega)
+
+
+@jax.custom_jvp
+def _eigenvalues_of_fields(*fields: jax.Array) -> jax.Array:
+    # The slow factor (the main path, guarded), then the fast factor and the roots.
+    slow = with_guard(partial(_slow_factor_of, main_slow_factor), partial(_slow_factor_of, guard_slow_factor),
+                      *fields)
+    return _eigenvalues_from_slow(slow, fields)
 
 
 @_eigenvalues_of_fields.defjvp
@@ -255,6 +262,17 @@ def _eigenvalues_into(p: Params, out: jax.Array) -> jax.Array:
     return _eigenvalues_of_fields(*_fields(p))
 
 
+def _eigenvalues_first(p: Params) -> tuple[jax.Array, jax.Array]:
+    """The main path alone (split.two_stage): eigenvalues, and whether any failed."""
+    fields = _fields(p)
+    slow, bad = unguarded(partial(_slow_factor_of, main_slow_factor), *fields)
+    return _eigenvalues_from_slow(slow, fields), bad
+
+
+_eigenvalues_first_only = kernel_jit(_eigenvalues_first)
+_eigenvalues_first_into = kernel_jit(lambda p, out: _eigenvalues_first(p), donate_argnames="out", keep_unused=True)
+
+
 def eigenvalues(p: Params, out: jax.Array | None = None) -> jax.Array:
     """Eigenvalues of the state matrix of Eqs. (15)-(16), without eigenvectors.
 
@@ -273,16 +291,21 @@ def eigenvalues(p: Params, out: jax.Array | None = None) -> jax.Array:
         pair, then the slow (mostly along-track) mode's, each with its root of positive
         imaginary part first.  NaN where no steady state exists.
     """
-    if out is None or isinstance(out, jax.core.Tracer) or any(
-            isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(p)):
+    if traced((p, out)):
         return _eigenvalues(p)
-    shape = tuple(p.shape) + (4,)
-    if not isinstance(out, jax.Array) or out.shape != shape or out.dtype != jnp.complex128:
-        got = f"{type(out).__name__} {getattr(out, 'dtype', '')}{list(getattr(out, 'shape', ()))}"
-        raise ValueError(f"out: expected a jax.Array complex128{list(shape)} (the parameters' shape + (4,)), got {got}")
-    if out.is_deleted():
-        raise ValueError("out: the array has been deleted (already donated to an earlier call)")
-    return _eigenvalues_into(p, out)
+    if out is None:
+        vals, bad = _eigenvalues_first_only(p)
+    else:
+        shape = tuple(p.shape) + (4,)
+        if not isinstance(out, jax.Array) or out.shape != shape or out.dtype != jnp.complex128:
+            got = f"{type(out).__name__} {getattr(out, 'dtype', '')}{list(getattr(out, 'shape', ()))}"
+            raise ValueError(f"out: expected a jax.Array complex128{list(shape)} (the parameters' shape + (4,)), "
+                             f"got {got}")
+        if out.is_deleted():
+            raise ValueError("out: the array has been deleted (already donated to an earlier call)")
+        vals, bad = _eigenvalues_first_into(p, out)
+    # Two stages (split.two_stage): the guard's program only where the main path failed.
+    return _eigenvalues_into(p, vals) if bool(bad) else vals
 
 
 eigenvalues.lower = _eigenvalues.lower  # type: ignore[attr-defined]  # the compiled kernel, for inspection
@@ -316,7 +339,7 @@ def _least_stable_of(slow_factor, *fields: jax.Array) -> jax.Array:
     fast_wins = re_f >= re_s
     omega = fields[_OMEGA]
     re = jnp.where(failed(slow), FAILED, jnp.where(fast_wins, re_f, re_s) * omega)
-    im = jnp.where(fast_wins, im_f, im_s) * omega
+    im = jnp.where(failed(slow), 0.0, jnp.where(fast_wins, im_f, im_s) * omega)  # the mark is FAILED + 0j
     return jnp.where(valid, jax.lax.complex(re, im), _NAN)
 
 
@@ -350,10 +373,23 @@ def _growth_of_fields_jvp(primals, tangents):
 
 
 @kernel_jit
+def _growth_rate(p: Params) -> jax.Array:
+    return _growth_of_fields(*_fields(p))
+
+
+@kernel_jit
+def _growth_rate_first(p: Params) -> tuple[jax.Array, jax.Array]:
+    return unguarded(partial(_growth_of, main_slow_factor), *_fields(p))
+
+
 def growth_rate(p: Params) -> jax.Array:
     """Largest real part of the eigenvalues (1/s): positive means the swinging grows.
     NaN where no steady state exists."""
-    return _growth_of_fields(*_fields(p))
+    return _growth_rate_two_stage(p)
+
+
+_growth_rate_two_stage = two_stage(_growth_rate_first, _growth_rate)
+growth_rate.lower = _growth_rate.lower  # type: ignore[attr-defined]  # the compiled kernel, for inspection
 
 
 class LeastStableMode(NamedTuple):
@@ -365,10 +401,24 @@ class LeastStableMode(NamedTuple):
 
 
 @kernel_jit
-def least_stable_mode(p: Params) -> LeastStableMode:
-    """Growth rate and frequency of the least stable mode (NaN where invalid)."""
+def _least_stable_mode(p: Params) -> LeastStableMode:
     root = _least_stable_of_fields(*_fields(p))
     return LeastStableMode(jnp.real(root), jnp.imag(root))
+
+
+@kernel_jit
+def _least_stable_mode_first(p: Params) -> tuple[LeastStableMode, jax.Array]:
+    root, bad = unguarded(partial(_least_stable_of, main_slow_factor), *_fields(p))
+    return LeastStableMode(jnp.real(root), jnp.imag(root)), bad
+
+
+def least_stable_mode(p: Params) -> LeastStableMode:
+    """Growth rate and frequency of the least stable mode (NaN where invalid)."""
+    return _least_stable_mode_two_stage(p)
+
+
+_least_stable_mode_two_stage = two_stage(_least_stable_mode_first, _least_stable_mode)
+least_stable_mode.lower = _least_stable_mode.lower  # type: ignore[attr-defined]
 
 
 def _unit_phase(u: jax.Array) -> jax.Array:

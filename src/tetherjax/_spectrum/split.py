@@ -31,14 +31,16 @@ chunked).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from .._numerics.arithmetic import cube_root, reciprocal
+from .._numerics.compilation import traced
 from .._numerics.fusion import materialised
 from .._numerics.arithmetic import unchecked_reciprocal as _rcp
 from .._numerics.arithmetic import unchecked_sqrt as _sqrt
@@ -430,6 +432,39 @@ def with_guard(main: Callable[..., jax.Array], guard: Callable[..., jax.Array], 
     out = materialised(main(*args))
     bad = failed(out)
     return jax.lax.cond(jnp.any(bad), lambda: jnp.where(bad, guard(*args), out), lambda: out)
+
+
+def unguarded(main: Callable[..., jax.Array], *args: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``main(*args)`` written once (failure marks and all), and whether any element
+    carries the mark: the first stage of :func:`two_stage`."""
+    out = materialised(main(*args))
+    return out, jnp.any(failed(out))
+
+
+def two_stage(first: Callable[..., Any], full: Callable[..., Any]) -> Callable[..., Any]:
+    """A kernel's entry point: at the top level, the compiled ``first`` (the main path
+    alone: ``(result, any_failed)``) and only if some element failed the compiled
+    ``full`` (with :func:`with_guard`); under jit, vmap or grad, ``full``.
+
+    Why: XLA:CPU allocates a program's temporaries as one block at every call, and
+    the guard's (the Aberth iteration: ~280 MB for 10⁶ points) make that block too
+    big for the allocator to reuse, so the operating system maps and zeroes the pages
+    the main path touches, afresh each time (measured: 8,000 page faults and ~7 ms
+    per call of ``eigenvalues`` at 10⁶ points).  A program without the guard keeps its
+    temporaries small.  The price is that a top-level call waits for its result (to
+    read ``any_failed``).  Both programs run the main path's same fusion, so an
+    element's result does not depend on which was used.
+    """
+
+    @functools.wraps(full)
+    def call(*args: Any, **kwargs: Any) -> Any:
+        if traced((args, kwargs)):
+            return full(*args, **kwargs)
+        result, bad = first(*args, **kwargs)
+        return full(*args, **kwargs) if bool(bad) else result
+
+    call.lower = full.lower  # type: ignore[attr-defined]  # the guarded program, for inspection
+    return call
 
 
 def fast_factor(c: ScaledPolynomial, p_s: jax.Array, q_s: jax.Array) -> tuple[jax.Array, jax.Array]:
