@@ -141,7 +141,7 @@ def child(n: int, baseline_max: int, loop_n: int, grid: int) -> dict:
     if "python loop" in rows:
         rows["python loop"]["points"] = loop_n
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"n": n, "rows": rows, "peak_rss_mb": rss}
+    return {"n": n, "rows": rows, "peak_rss_mb": rss, "interleaving": tj.loop_interleaving()}
 
 
 def main() -> None:
@@ -207,7 +207,7 @@ def main() -> None:
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"
     import jax
 
-    print(f"\nMachine: {machine}; jax {jax.__version__}, float64")
+    print(f"\nMachine: {machine}; jax {jax.__version__}, float64; loop interleaving: {results[0]['interleaving']}")
     head = f"{'N':>10} {'method':<30} {'compile s':>9} {'run s':>9} {'points/s':>10} {'x numpy':>8} {'x jnp':>8} {'x loop':>8} {'rel err':>8} {'peak MB':>8}"
     print(head)
     for r in table:

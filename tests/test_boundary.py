@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import tetherjax as tj
@@ -129,7 +129,11 @@ def test_batch_of_cases_equals_single_solves():
 def test_stiffness_boundary_random_points_against_lapack(lam, rho, l0):
     values = paper(lam=lam, rho_cds_m=rho, l0=l0)
     lo = 3.0 * PAPER["omega"] ** 2 * l0 * 1.5  # inside the domain for every draw
-    result = tj.find_boundary(params(values), "ea_m", lo, 1e5)
+    try:
+        p = params(values)
+    except tj.ParameterError:  # drag trailing the subsatellite further than a short tether reaches
+        assume(False)
+    result = tj.find_boundary(p, "ea_m", lo, 1e5)
     assert int(result.flag) == BoundaryFlag.OK
     np.testing.assert_allclose(float(result.value), ref_boundary(values, "ea_m", lo, 1e5),
                                rtol=1e-8)  # fmt: skip

@@ -16,6 +16,7 @@ _jax.config.update("jax_enable_x64", True)
 
 # Before anything starts JAX's backend: interleaved vector loops for the kernels
 # (XLA reads LLVM options only from XLA_FLAGS; see tetherjax._numerics.compilation).
+from ._numerics.compilation import interleaving as loop_interleaving  # noqa: E402
 from ._numerics.compilation import request_interleaving as _request_interleaving  # noqa: E402
 
 _request_interleaving()
