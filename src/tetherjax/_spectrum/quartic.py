@@ -20,16 +20,21 @@ Newton iteration of multiplies and adds (:mod:`tetherjax._numerics.arithmetic`),
 that the whole kernel — steady state, stiffness-scaled coefficients, split, roots —
 is ONE fusion that XLA:CPU also splits over all cores; its result is written once
 (:func:`tetherjax._numerics.fusion.materialised`) and the guard's test reads it.
-The kernels are compiled with 512-bit vectors on CPU
-(:mod:`tetherjax._numerics.compilation`).  ``growth_rate`` is one fusion of ~1220
+The kernels are compiled with 512-bit vectors and (where ``import tetherjax``
+could ask for it) LLVM loops that carry four independent vectors, which hides the
+latency of the long Newton chains (:mod:`tetherjax._numerics.compilation`: 22 → 11 ms
+for ``growth_rate`` at 10⁶ points).  ``growth_rate`` is one fusion of ~1220
 operations (~800 flops) per point reading 56 B and writing 8 B; ``eigenvalues`` adds
-two small passes (the fast factor from two terms of the fields,
-:func:`~tetherjax._spectrum.coefficients.fast_factor_terms`, and the four roots on
-the trailing axis, the one place where the hardware sqrt and divide serve) and writes
-64 B per point — into the memory of a donated earlier result if ``out=`` is given
-(a fresh 64-MB array costs the operating system's page faults at every call).  No
-tiles, no gather, no prefix sum: the kernels work on inputs of any shape and
-sharding, bit-identical across batch sizes.
+one pass on the trailing axis of four — each column forms the fast factor from the
+slow one and two terms of the fields
+(:func:`~tetherjax._spectrum.coefficients.fast_factor_terms`), orders the factors and
+takes its root, the one place where the hardware sqrt and divide serve — and writes
+64 B per point, into the memory of a donated earlier result if ``out=`` is given (a
+fresh 64-MB array costs the operating system's page faults at every call).  A call at
+the top level runs the main path alone and the guarded program only if an element
+failed (:func:`~tetherjax._spectrum.split.two_stage`), so that the guard's working
+memory is not allocated at every call.  No tiles, no gather, no prefix sum: the
+kernels work on inputs of any shape and sharding, bit-identical across batch sizes.
 
 """
 
@@ -45,7 +50,6 @@ from .._linearisation.state_matrix import state_matrix
 from .._model.params import FIELDS, Params
 from .._numerics.arithmetic import reciprocal, sqrt
 from .._numerics.compilation import kernel_jit, traced
-from .._numerics.fusion import materialised
 from .coefficients import (
     Polynomial,
     ScaledPolynomial,
@@ -64,7 +68,6 @@ from .split import (
     guard_slow_factor,
     main_slow_factor,
     ordered,
-    pack,
     scaled_split,
     split_quartic,
     two_stage,
@@ -214,22 +217,22 @@ _SIGN = (1.0, -1.0, 1.0, -1.0)  # per column: the root of positive (+) or negati
 
 
 def _eigenvalues_from_slow(slow: jax.Array, fields: tuple[jax.Array, ...]) -> jax.Array:
-    # Two passes after the slow factor, each one XLA fusion with one output: the fast
-    # factor from it and two terms of the fields (coefficients.fast_factor_terms: no
-    # second steady state); the four roots.
-    p_s, q_s = jnp.real(slow), jnp.imag(slow)
-    a3, c2_over_mu = fast_factor_terms(Params.tree_unflatten(None, fields))
-    p_f = a3 - p_s
-    fast = materialised(pack(p_f, c2_over_mu - q_s - p_s * p_f))
-    p1, q1, p2, q2 = ordered(p_s, q_s, jnp.real(fast), jnp.imag(fast))
-    # The roots computed on the trailing axis of four with per-column constants, not
-    # by stacking four arrays (a stack is a per-element switch, which XLA:CPU does not
-    # vectorise).
-    col = lambda x: jnp.asarray(x, dtype=jnp.float64).reshape((1,) * p1.ndim + (4,))  # noqa: E731
+    # One pass after the slow factor, computed on the trailing axis of four with
+    # per-column constants (a stack of four arrays is a per-element switch, which
+    # XLA:CPU does not vectorise): each column forms the fast factor from the slow one
+    # and two terms of the fields (coefficients.fast_factor_terms: no second steady
+    # state), orders the two factors and takes its root.  Forming the fast factor in
+    # each column, rather than once in a pass of its own, keeps the program's
+    # temporaries to the slow factor (16 B per point; see split.two_stage).
     last = lambda x: x[..., None]  # noqa: E731
+    p_s, q_s = last(jnp.real(slow)), last(jnp.imag(slow))
+    a3, c2_over_mu = fast_factor_terms(Params.tree_unflatten(None, tuple(last(f) for f in fields)))
+    p_f = a3 - p_s
+    p1, q1, p2, q2 = ordered(p_s, q_s, p_f, c2_over_mu - q_s - p_s * p_f)
+    col = lambda x: jnp.asarray(x, dtype=jnp.float64).reshape((1,) * (p1.ndim - 1) + (4,))  # noqa: E731
     slow_column = col(_PAIR) > 0
-    p = jnp.where(slow_column, last(p2), last(p1))
-    q = jnp.where(slow_column, last(q2), last(q1))
+    p = jnp.where(slow_column, p2, p1)
+    q = jnp.where(slow_column, q2, q1)
     roots = _quadratic_root(p, q, col(_SIGN) > 0)
     omega = last(fields[_OMEGA])
     # NaN factors (invalid points) give NaN roots.
@@ -238,7 +241,7 @@ def _eigenvalues_from_slow(slow: jax.Array, fields: tuple[jax.Array, ...]) -> ja
 
 @jax.custom_jvp
 def _eigenvalues_of_fields(*fields: jax.Array) -> jax.Array:
-    # The slow factor (the main path, guarded), then the fast factor and the roots.
+    # The slow factor (the main path, guarded), then the roots.
     slow = with_guard(partial(_slow_factor_of, main_slow_factor), partial(_slow_factor_of, guard_slow_factor),
                       *fields)
     return _eigenvalues_from_slow(slow, fields)
