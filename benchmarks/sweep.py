@@ -6,7 +6,8 @@
 
 1. Throughput: ``tetherjax.sweep(..., quantities=["stable"])`` over a 256³
    λ × EA/m × ρ_s C_D S/m grid, end to end (from the 1-D axes to the xarray Dataset),
-   compiled first, then timed; min and median of the repeats.  Beside it, the
+   compiled and warmed first (WARM_RUNS runs), then timed, each result kept until the
+   next is made; min and median of the repeats.  Beside it, the
    baseline: the elementwise ``is_stable`` on the same points (jitted, one
    EA/m × ρ slab of the grid at a time), and the number of points where the two differ
    (the accuracy column; differences can only be round-off ties at λ = λ*).
@@ -125,6 +126,10 @@ def memory_table(cases: list[str]) -> list[dict]:
 # --------------------------------------------------------------------------- throughput
 
 
+WARM_RUNS = 4
+"""Runs of the throughput sweep before timing (the first compiles)."""
+
+
 def throughput(n: int, repeats: int) -> dict:
     import jax
 
@@ -132,7 +137,10 @@ def throughput(n: int, repeats: int) -> dict:
 
     ax = axes(n, n, n)
     points = n**3
-    tj.sweep(ax, quantities=["stable"], quiet=True)  # compile
+    # Compile, then warm: the first few runs after compiling are slower while the
+    # allocator's pools grow (measured: 21, 18, 13, 14 ms, then 8-11 ms).
+    for _ in range(WARM_RUNS):
+        tj.sweep(ax, quantities=["stable"], quiet=True)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()

@@ -76,7 +76,7 @@ def sweep(
         quantities: data variables to compute, a subset of :data:`QUANTITIES`
             (default: all); ``valid`` is always included.
         quiet: no progress bar (otherwise one appears on sweeps longer than a second).
-        chunk_size: points per block (default 2^18 with the spectrum, 2^22 without);
+        chunk_size: points per block (default 2^18 with the spectrum, 2^23 without);
             bounds the working memory; the results do not depend on it, bit for bit.
         spacing: ``{field: "log" | "linear"}``, how each axis is best drawn (stored as
             the coordinate's ``spacing`` attribute; inferred where not given).

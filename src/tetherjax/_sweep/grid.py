@@ -63,10 +63,12 @@ DEFAULT_CHUNK_SIZE = 1 << 18
 """Points per block when the spectrum (``growth_rate``, ``frequency``) is computed:
 its XLA temporaries take about 0.35 kB per point, so a block needs about 90 MiB."""
 
-DEFAULT_CHUNK_SIZE_NO_SPECTRUM = 1 << 22
+DEFAULT_CHUNK_SIZE_NO_SPECTRUM = 1 << 23
 """Points per block otherwise: the Routh-Hurwitz broadcast over λ needs a few bytes
-per point (a 2^22-point block uses about 10 MiB), and bigger blocks amortise the
-per-dispatch cost."""
+per point (a 2^23-point block uses about 20 MiB), and bigger blocks amortise the
+per-dispatch cost and shorten the last block's copy, which nothing overlaps
+(measured on the 256³ stable-only sweep, results kept: median 10.6 ms with 2^22-point
+blocks, 9.4 ms with 2^23, 9.3 ms with 2^24)."""
 
 
 class _Tiling(NamedTuple):

@@ -214,8 +214,14 @@ def _copy_out(
 
     def store_tile(rows: slice, cols: slice, full, outer, lam_ok, write_outer: bool) -> None:
         kk, ll = rows.stop - rows.start, cols.stop - cols.start
+        # valid = (the steady state's validity) x (λ's own): λ's row copied to every
+        # row, then the rows without a steady state cleared (faster than a broadcast
+        # logical_and into fresh memory).
         valid = full_out["valid"][rows, cols]
-        np.logical_and(outer["valid"][:kk, None], lam_ok[None, :ll], out=valid)
+        np.copyto(valid, lam_ok[None, :ll])
+        no_steady_state = ~outer["valid"][:kk]
+        if no_steady_state.any():
+            valid[no_steady_state] = False
         for q in per_point:
             # With λ fixed (T_l = 1) the λ-free quantities are per point too.
             value = full[q] if q in full else outer[q][:, None]
