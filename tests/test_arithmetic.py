@@ -73,10 +73,13 @@ def test_materialised_is_the_identity_bit_for_bit():
     x = jnp.array([1.0, -0.0, np.inf, -np.inf, np.nan, 5e-300, np.finfo(np.float64).max])
     out = np.asarray(jax.jit(materialised)(x))
     assert out.tobytes() == np.asarray(x).tobytes()
-    z = jax.lax.complex(x, x[::-1])
-    assert np.asarray(jax.jit(materialised)(z)).tobytes() == np.asarray(z).tobytes()
-    marked = jax.lax.complex(jnp.full(3, np.finfo(np.float64).max), jnp.array([np.inf, -np.inf, np.nan]))
-    assert np.asarray(jax.jit(materialised)(marked)).tobytes() == np.asarray(marked).tobytes()  # no NaN from inf
+    finite = np.array([1.0, -2.5, 0.0, 5e-300, np.finfo(np.float64).max, -3e-300])  # normal numbers
+    z = jax.lax.complex(jnp.asarray(finite), jnp.asarray(finite[::-1]))
+    np.testing.assert_array_equal(np.asarray(jax.jit(materialised)(z)), np.asarray(z))
+    # The kernels' complex values: finite, NaN + NaN j, or the failure mark FAILED + 0j.
+    special = jax.lax.complex(jnp.array([np.nan, np.finfo(np.float64).max]), jnp.array([np.nan, 0.0]))
+    out = np.asarray(jax.jit(materialised)(special))
+    assert np.isnan(out[0].real) and np.isnan(out[0].imag) and out[1] == complex(np.finfo(np.float64).max, 0.0)
     assert materialised(jnp.array([True, False])).dtype == jnp.bool_
 
 
@@ -163,3 +166,27 @@ def test_interleaving_is_requested_before_jax_starts_and_changes_no_bit():
     assert own["state"].startswith("left to the user") and own["flags"].count("interleave") == 1
     for key in ("g", "e", "s"):
         assert on[key] == off[key] == late[key] == own[key]
+
+
+def _main_path_passes(compiled_text: str, n_fields: int = 7) -> int:
+    """Entry fusions that read every field: passes that compute the steady state."""
+    entry = compiled_text[compiled_text.index("\nENTRY"):]
+    entry = entry[: entry.index("\n}")]
+    params = set(re.findall(r"(%\S+) = f64\[\d+\]\{0\} parameter\(", entry))
+    count = 0
+    for line in entry.splitlines():
+        if " fusion(" in line:
+            operands = set(re.findall(r"%[\w.\-]+", line.split(" fusion(", 1)[1].split("), kind=")[0]))
+            count += len(operands & params) >= n_fields
+    return count
+
+
+def test_main_path_is_computed_once_per_program():
+    """One pass computes the steady state and the split: a second one (two fusions
+    each recomputing the whole main path, as when a complex result was materialised
+    part by part) doubles the time."""
+    from tetherjax._spectrum import quartic
+
+    p = tj.Params.paper(lam=np.full(4096, 1e-5)).broadcast()
+    for program in (quartic._growth_rate_first, quartic._eigenvalues_first_only, quartic._least_stable_mode_first):
+        assert _main_path_passes(program.lower(p).compile().as_text()) == 1, program

@@ -15,11 +15,15 @@ import jax.numpy as jnp
 
 
 def materialised(out: jax.Array) -> jax.Array:
-    """``out`` unchanged (bit for bit, NaN and inf included), computed once.
+    """``out`` unchanged, computed once: bit for bit for real arrays (NaN and inf
+    included); for complex ones exact for finite parts (up to the sign of a zero) and
+    NaN + NaN j stays NaN + NaN j, but an infinite part may make the other NaN (XLA's
+    complex division) — so a complex failure mark must be finite (cf.
+    ``tetherjax._spectrum.split.FAILED`` + 0j).
 
     A division is "expensive" for XLA and is never duplicated into several
     consumers: dividing by one — a one the compiler cannot see, computed from ``out``
-    itself (``x == x or x != x``), each part of a complex array separately — is exact and makes
+    itself (``x == x or x != x``), complex for complex arrays — is exact and makes
     ``out`` a fusion's single output, written once and read by every consumer.
     (``lax.optimization_barrier`` does not do this: XLA:CPU removes it before fusion.)
     """
@@ -27,11 +31,11 @@ def materialised(out: jax.Array) -> jax.Array:
     if not jnp.issubdtype(out.dtype, jnp.inexact):
         return out
     re = jnp.real(out)
-    one = ((re == re) | (re != re)).astype(re.dtype)  # True everywhere, NaN included: nothing to fold
-    if jnp.issubdtype(out.dtype, jnp.complexfloating):
-        # Each part by a real one: a complex division would turn (x + inf j) into NaN.
-        return jax.lax.complex(re / one, jnp.imag(out) / one)
-    return out / one
+    one = (re == re) | (re != re)  # True everywhere, NaN included: nothing to fold
+    # A complex array is divided as a whole (by 1 + 0j): dividing its two parts apart
+    # makes two fusions, each recomputing everything (measured: the eigenvalues' slow
+    # factor 9.4 -> 18.7 ms at 10^6 points).
+    return out / one.astype(out.dtype)
 
 
 __all__ = ["materialised"]
