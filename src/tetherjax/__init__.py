@@ -5,7 +5,7 @@ Importing tetherjax switches JAX to float64 (``jax_enable_x64``): the real parts
 decide stability are 1e-3..1e-5 of the imaginary parts, which single precision cannot
 resolve.  If JAX has not started its backend yet, it also asks XLA:CPU for interleaved
 vector loops (``XLA_FLAGS``; about 2x faster kernels, the same bits; opt out with
-``TETHERJAX_XLA_TUNING=0``; see :func:`tetherjax._numerics.compilation.interleaving`).
+``TETHERJAX_XLA_TUNING=0``; :func:`tetherjax.loop_interleaving` says what happened).
 """
 
 import importlib.metadata as _metadata

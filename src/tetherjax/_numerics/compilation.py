@@ -63,6 +63,7 @@ def interleaving() -> str:
     """Whether the kernels' loops are interleaved in this process, and if not, why."""
     return _interleaving
 
+
 CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_prefer_vector_width": 512}
 """XLA options for the kernels on the CPU backend."""
 
@@ -100,4 +101,12 @@ def kernel_jit(fn: Callable[..., Any] | None = None, **jit_kwargs: Any) -> Any:
     return call
 
 
-__all__ = ["CPU_COMPILER_OPTIONS", "LLVM_INTERLEAVE", "compiler_options", "interleaving", "kernel_jit", "request_interleaving", "traced"]
+__all__ = [
+    "CPU_COMPILER_OPTIONS",
+    "LLVM_INTERLEAVE",
+    "compiler_options",
+    "interleaving",
+    "kernel_jit",
+    "request_interleaving",
+    "traced",
+]

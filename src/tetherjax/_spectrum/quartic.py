@@ -176,10 +176,6 @@ def _safe_coefficients(fields: tuple[jax.Array, ...]) -> tuple[ScaledPolynomial,
     return ScaledPolynomial(*(jnp.where(valid, x, y) for x, y in zip(c, _STAND_IN))), valid
 
 
-def _safe_polynomial(p: Params) -> tuple[ScaledPolynomial, jax.Array]:
-    return _safe_coefficients(tuple(p.broadcast().tree_flatten()[0]))
-
-
 def _fields(p: Params) -> tuple[jax.Array, ...]:
     return tuple(p.broadcast().tree_flatten()[0])
 
@@ -286,7 +282,7 @@ def eigenvalues(p: Params, out: jax.Array | None = None) -> jax.Array:
             needed).  It is *donated*: deleted by the call, its buffer reused.  A
             fresh 10⁶-point result is 64 MB, which the operating system maps and
             zeroes at every call; reusing one saves that (measured in
-            benchmarks/README.md: 53 → 38 ms at 10⁶ points).  Ignored under
+            benchmarks/README.md: 37–48 → 18–28 ms at 10⁶ points).  Ignored under
             ``jit``, ``vmap`` or ``grad`` (the caller's compilation decides).
 
     Returns:
@@ -385,14 +381,10 @@ def _growth_rate_first(p: Params) -> tuple[jax.Array, jax.Array]:
     return unguarded(partial(_growth_of, main_slow_factor), *_fields(p))
 
 
+@two_stage(_growth_rate_first, _growth_rate)
 def growth_rate(p: Params) -> jax.Array:
     """Largest real part of the eigenvalues (1/s): positive means the swinging grows.
     NaN where no steady state exists."""
-    return _growth_rate_two_stage(p)
-
-
-_growth_rate_two_stage = two_stage(_growth_rate_first, _growth_rate)
-growth_rate.lower = _growth_rate.lower  # type: ignore[attr-defined]  # the compiled kernel, for inspection
 
 
 class LeastStableMode(NamedTuple):
@@ -415,13 +407,9 @@ def _least_stable_mode_first(p: Params) -> tuple[LeastStableMode, jax.Array]:
     return LeastStableMode(jnp.real(root), jnp.imag(root)), bad
 
 
+@two_stage(_least_stable_mode_first, _least_stable_mode)
 def least_stable_mode(p: Params) -> LeastStableMode:
     """Growth rate and frequency of the least stable mode (NaN where invalid)."""
-    return _least_stable_mode_two_stage(p)
-
-
-_least_stable_mode_two_stage = two_stage(_least_stable_mode_first, _least_stable_mode)
-least_stable_mode.lower = _least_stable_mode.lower  # type: ignore[attr-defined]
 
 
 def _unit_phase(u: jax.Array) -> jax.Array:

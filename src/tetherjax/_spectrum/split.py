@@ -40,10 +40,10 @@ import jax
 import jax.numpy as jnp
 
 from .._numerics.arithmetic import cube_root, reciprocal
-from .._numerics.compilation import traced
-from .._numerics.fusion import materialised
 from .._numerics.arithmetic import unchecked_reciprocal as _rcp
 from .._numerics.arithmetic import unchecked_sqrt as _sqrt
+from .._numerics.compilation import traced
+from .._numerics.fusion import materialised
 from .coefficients import Polynomial, ScaledPolynomial
 
 MAIN_STEPS = 2
@@ -429,22 +429,23 @@ def with_guard(main: Callable[..., jax.Array], guard: Callable[..., jax.Array], 
     chunked).  ``args`` should be the kernel's inputs (already in memory), not
     intermediate arrays, so that the main path stays one fusion.
     """
-    out = materialised(main(*args))
-    bad = failed(out)
-    return jax.lax.cond(jnp.any(bad), lambda: jnp.where(bad, guard(*args), out), lambda: out)
+    out, any_failed = unguarded(main, *args)
+    return jax.lax.cond(any_failed, lambda: jnp.where(failed(out), guard(*args), out), lambda: out)
 
 
 def unguarded(main: Callable[..., jax.Array], *args: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``main(*args)`` written once (failure marks and all), and whether any element
-    carries the mark: the first stage of :func:`two_stage`."""
+    carries the mark: the main path of :func:`with_guard`, and the first stage of
+    :func:`two_stage`."""
     out = materialised(main(*args))
     return out, jnp.any(failed(out))
 
 
-def two_stage(first: Callable[..., Any], full: Callable[..., Any]) -> Callable[..., Any]:
-    """A kernel's entry point: at the top level, the compiled ``first`` (the main path
-    alone: ``(result, any_failed)``) and only if some element failed the compiled
-    ``full`` (with :func:`with_guard`); under jit, vmap or grad, ``full``.
+def two_stage(first: Callable[..., Any], full: Callable[..., Any]) -> Callable[[Callable[..., Any]], Any]:
+    """Decorator of a kernel's entry point (which gives the name, signature and
+    docstring; its body is not run): at the top level, the compiled ``first`` (the
+    main path alone: ``(result, any_failed)``) and only if some element failed the
+    compiled ``full`` (with :func:`with_guard`); under jit, vmap or grad, ``full``.
 
     Why: XLA:CPU allocates a program's temporaries as one block at every call, and
     the guard's (the Aberth iteration: ~280 MB for 10⁶ points) make that block too
@@ -456,15 +457,18 @@ def two_stage(first: Callable[..., Any], full: Callable[..., Any]) -> Callable[.
     element's result does not depend on which was used.
     """
 
-    @functools.wraps(full)
-    def call(*args: Any, **kwargs: Any) -> Any:
-        if traced((args, kwargs)):
-            return full(*args, **kwargs)
-        result, bad = first(*args, **kwargs)
-        return full(*args, **kwargs) if bool(bad) else result
+    def decorate(entry: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(entry)
+        def call(*args: Any, **kwargs: Any) -> Any:
+            if traced((args, kwargs)):
+                return full(*args, **kwargs)
+            result, bad = first(*args, **kwargs)
+            return full(*args, **kwargs) if bool(bad) else result
 
-    call.lower = full.lower  # type: ignore[attr-defined]  # the guarded program, for inspection
-    return call
+        call.lower = full.lower  # type: ignore[attr-defined]  # the guarded program, for inspection
+        return call
+
+    return decorate
 
 
 def fast_factor(c: ScaledPolynomial, p_s: jax.Array, q_s: jax.Array) -> tuple[jax.Array, jax.Array]:
