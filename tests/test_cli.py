@@ -15,7 +15,7 @@ def test_paper_prints_comparison_and_writes_png(tmp_path, capsys):
     assert "34 of 35 printed values reproduced" in out
     assert "T_s" in out and "427" in out
     assert "λ* = 2.199642e-05" in out
-    png = tmp_path / "paper_fig2.png"
+    png = tmp_path / "paper-fig2.png"
     assert png.stat().st_size > 20_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -100,3 +100,18 @@ def test_params_still_takes_numbers_lists_and_arrays():
     assert tj.Params.paper(lam=[1e-4, 2e-4]).shape == (2,)
     assert tj.Params.paper(l0=np.float32(1e5)).shape == ()
     assert jax.jit(lambda q: tj.Params.paper(lam=q).lam)(1e-4) == 1e-4
+
+
+def test_list_fields_become_one_array_without_deprecation_warnings():
+    """A list is data: one float64 array, not a pytree of scalars (JAX warned, and will
+    refuse, lists passed to its shape functions)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        p = tj.Params.paper(lam=[1e-4, 2e-4], ea_m=[[10.0], [20.0]])
+        assert isinstance(p.lam, np.ndarray) and p.lam.dtype == np.float64
+        assert len(jax.tree.leaves(p)) == len(tj.FIELDS)
+        np.testing.assert_array_equal(np.asarray(tj.is_stable(p)),
+                                      np.asarray(tj.is_stable(p.replace(lam=np.array([1e-4, 2e-4]),
+                                                                        ea_m=np.array([[10.0], [20.0]])))))

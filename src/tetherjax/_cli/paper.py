@@ -60,7 +60,7 @@ def run_paper(args: argparse.Namespace) -> int:
     table = table1_rows()
     summary = summary_values()
 
-    png = plot_unstable_mode(Path(args.out) / "paper_fig2.png")
+    png = plot_unstable_mode(Path(args.out) / "paper-fig2.png")
     if args.json:
         rows = [r._asdict() | {"rel_diff": r.rel_diff} for r in steady + table]
         print(json.dumps(json_safe({"rows": rows, "summary": summary, "figure": str(png)}), indent=2))

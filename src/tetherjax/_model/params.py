@@ -169,6 +169,10 @@ class Params:
         for name, value in zip(FIELDS, values):
             if not isinstance(value, jax.core.Tracer):
                 _check_type(name, value)
+            if isinstance(value, (list, tuple)):
+                # A nested list is data, not a pytree of scalars: one float64 array.
+                object.__setattr__(self, name, np.asarray(value, dtype=np.float64))
+        values = [getattr(self, f) for f in FIELDS]
         if all(_is_python_number(v) for v in values):
             check_physical(dict(zip(FIELDS, values)))
 
