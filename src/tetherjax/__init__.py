@@ -136,6 +136,8 @@ from ._equilibrium.steady_state import assumptions_hold as assumptions_hold  # n
 from ._model.params import ParameterTypeError as ParameterTypeError  # noqa: E402
 from ._sweep.store import StoreVerification as StoreVerification  # noqa: E402
 from ._sweep.store import verify_store as verify_store  # noqa: E402
+from ._sweep.store import StoreIntegrityWarning as StoreIntegrityWarning  # noqa: E402
+from ._sweep.store import open_store as open_store  # noqa: E402
 # --- end hardening ---
 # --- generic engine: any model f(t, x, p) (issue 17; _model/model.py ... models/) ---
 from ._boundary.model_search import BoundaryKind as BoundaryKind  # noqa: E402

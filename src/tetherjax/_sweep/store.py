@@ -29,6 +29,18 @@ ever removed.)  This protects against the process dying (SIGKILL, a
 scheduler's time limit, a crash); it does not fsync, so a power cut of the machine
 can lose pages the operating system had not yet written.
 
+Manifest (issue 27).  Markers cover the data chunks; what turns their bytes into
+numbers (the coordinate chunks, every array's metadata and attributes, the
+consolidated metadata xarray reads) is covered by ``PATH/.tetherjax/manifest.json``,
+written once when the store is created (:mod:`tetherjax._sweep.integrity`).  A run
+that resumes a store whose metadata or coordinates differ from their manifest
+refuses it (:class:`StoreMismatchError`, naming the first difference): unlike a bad
+block, a changed ``dtype`` or ``scale_factor`` says nothing about which results are
+right.  :func:`verify_store` names every difference, and :func:`open_store` warns
+(:class:`StoreIntegrityWarning`) before it returns such a store.  A store made
+before manifests existed is accepted with a warning that only its blocks can be
+verified.
+
 Fingerprint.  The store's attributes hold ``tetherjax_fingerprint``, the SHA-256 of
 the sweep's specification (dimension order, every axis value, fixed parameters,
 quantities, tetherjax version; ``tetherjax_spec`` is that specification as JSON),
@@ -89,7 +101,13 @@ XLA_BYTES_PER_POINT = {True: 350.0, False: 3.0}
 
 
 class StoreMismatchError(ValueError):
-    """The store at PATH was made from another sweep; its results cannot be mixed."""
+    """The store at PATH was made from another sweep (or changed after it was made);
+    its results cannot be mixed."""
+
+
+class StoreIntegrityWarning(UserWarning):
+    """A store opened by :func:`open_store` differs from what tetherjax wrote (or
+    cannot be verified): its numbers may be wrong.  The message names each difference."""
 
 
 # --------------------------------------------------------------------------- spec
@@ -252,6 +270,7 @@ def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, a
     def units_of(n: str) -> tuple[str, str]:
         return (UNITS[n], LONG_NAMES[n]) if plan is None else plan.axis_units(n)
 
+    attrs = attrs | {integrity.MANIFEST_ATTR: integrity.MANIFEST_FORMAT}
     group = zarr.open_group(str(tmp), mode="w", zarr_format=2, attributes=attrs)
     for n, values in axes.items():
         coord = group.create_array(
@@ -276,6 +295,7 @@ def _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, a
         )
     zarr.consolidate_metadata(str(tmp))
     (tmp / DONE).mkdir(parents=True)
+    integrity.write_manifest(tmp, META, axes)
 
 
 def _read_attrs(path: Path) -> dict[str, Any]:
@@ -286,12 +306,61 @@ def _read_attrs(path: Path) -> dict[str, Any]:
         return {}
 
 
+def _integrity(path: Path) -> tuple[dict[str, Any], tuple[str, ...], bool]:
+    """The store's root attributes as it was created (from its manifest, if it has
+    one that can be trusted; else as read now), every difference between the store
+    and its manifest (one line each), and whether the store has a manifest."""
+    try:
+        manifest = integrity.read_manifest(path, META)
+    except integrity.MarkerError as exc:
+        return _read_attrs(path), (str(exc),), True
+    if manifest is None:
+        attrs = _read_attrs(path)
+        if integrity.MANIFEST_ATTR in attrs:
+            return attrs, (f"manifest {path / META / 'manifest.json'} is missing",), True
+        # Made before manifests: only what every tetherjax store has can be checked.
+        if not (path / integrity.CONSOLIDATED).is_file():
+            return attrs, (integrity.missing_document(integrity.CONSOLIDATED),), False
+        return attrs, (), False
+    attrs = manifest.get("metadata", {}).get(".zattrs", {})
+    try:
+        dims = json.loads(attrs["tetherjax_spec"])["dims"]
+    except (KeyError, TypeError, ValueError):
+        return attrs, (f"manifest {path / META / 'manifest.json'} holds no sweep specification",), True
+    return attrs, tuple(integrity.check_manifest(path, META, manifest, dims)), True
+
+
+def _changed(path: Path, differences: Sequence[str]) -> StoreMismatchError:
+    more = f" and {len(differences) - 1} more difference(s)" if len(differences) > 1 else ""
+    return StoreMismatchError(
+        f"{path} was changed after it was made ({differences[0]}{more}): its results cannot be "
+        f"trusted, so it is not resumed; `tetherjax verify {path}` lists every difference: "
+        "remove the store and run the sweep again"
+    )
+
+
+OLD_STORE = (
+    "was made by a tetherjax without store manifests: its blocks are verified, but its "
+    "coordinates and metadata cannot be"
+)
+
+
 def _open_existing(path: Path, spec: dict, fp: str) -> tuple[int, ...]:
-    attrs = _read_attrs(path)
-    if "tetherjax_fingerprint" not in attrs or not (path / DONE).is_dir():
+    if not (path / DONE).is_dir():
         raise StoreMismatchError(
             f"{path} exists and is not a tetherjax sweep store; remove it or choose another store"
         )
+    attrs, differences, has_manifest = _integrity(path)
+    if "tetherjax_fingerprint" not in attrs:
+        raise StoreMismatchError(
+            f"{path} exists and is not a tetherjax sweep store; remove it or choose another store"
+        )
+    if differences:
+        raise _changed(path, differences)
+    if not has_manifest:
+        import sys
+
+        print(f"tetherjax: warning: {path} {OLD_STORE}", file=sys.stderr, flush=True)
     if attrs["tetherjax_fingerprint"] != fp:
         old = json.loads(attrs.get("tetherjax_spec", "{}"))
         raise StoreMismatchError(
@@ -301,10 +370,10 @@ def _open_existing(path: Path, spec: dict, fp: str) -> tuple[int, ...]:
     return tuple(int(b) for b in attrs["tetherjax_block_shape"])
 
 
-def _done(path: Path) -> dict[int, dict[str, int]]:
+def _done(path: Path, layout=None) -> dict[int, dict[str, int]]:
     """The blocks whose markers parse (counts as written; not verified against the
     chunks: see :func:`_verified`).  Stray and unparseable markers are left out."""
-    blocks, _, _ = _layout(path)
+    blocks, _, _ = layout or _layout(path)
     markers, _ = integrity.scan_markers(path / DONE, blocks.n)
     out = {}
     for i, file in markers.items():
@@ -315,16 +384,24 @@ def _done(path: Path) -> dict[int, dict[str, int]]:
     return out
 
 
-def _layout(path: Path) -> tuple[_Blocks, tuple[str, ...], tuple[str, ...]]:
-    """The store's blocks and its λ-dependent and λ-free variables, from its attributes."""
-    attrs = _read_attrs(path)
+def _layout(path: Path, attrs: Mapping[str, Any] | None = None) -> tuple[_Blocks, tuple[str, ...], tuple[str, ...]]:
+    """The store's blocks and its λ-dependent and λ-free variables, from its root
+    attributes ``attrs`` (default: as created, see :func:`_integrity`)."""
+    if attrs is None:
+        attrs = _integrity(path)[0]
     if "tetherjax_fingerprint" not in attrs:
         raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
-    spec = json.loads(attrs["tetherjax_spec"])
-    dims = tuple(spec["dims"])
-    sizes = tuple(spec["axes"][n]["size"] for n in dims)
-    blocks = _Blocks(dims, sizes, tuple(int(b) for b in attrs["tetherjax_block_shape"]))
-    wanted = set(spec["quantities"])
+    try:
+        spec = json.loads(attrs["tetherjax_spec"])
+        dims = tuple(spec["dims"])
+        sizes = tuple(int(spec["axes"][n]["size"]) for n in dims)
+        blocks = _Blocks(dims, sizes, tuple(int(b) for b in attrs["tetherjax_block_shape"]))
+        wanted = set(spec["quantities"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise StoreMismatchError(
+            f"{path}: its attributes tetherjax_spec / tetherjax_block_shape cannot be read "
+            f"({type(exc).__name__}: {exc}); it is not a usable tetherjax sweep store"
+        ) from None
     lam_swept = "lam" in dims
     # The core's quantities, then an input map's own (a physical sweep's), by name.
     chosen = [q for q in QUANTITIES if q in wanted] + sorted(wanted - set(QUANTITIES))
@@ -389,6 +466,11 @@ class StoreVerification:
         missing: indices of the blocks without a marker (not computed yet).
         stray: ``{name: why}`` for entries of the marker folder that are not markers
             of this store's blocks (ignored by every run).
+        changed: one line for each difference between the store's metadata or
+            coordinate chunks and its manifest (the document or chunk, so the array,
+            and the property), issue 27.
+        manifest: False for a store made before manifests (its coordinates and
+            metadata cannot be verified; ``changed`` is then empty).
     """
 
     path: Path
@@ -397,45 +479,116 @@ class StoreVerification:
     bad: dict[int, str]
     missing: tuple[int, ...]
     stray: dict[str, str]
+    changed: tuple[str, ...] = ()
+    manifest: bool = True
 
     @property
     def ok(self) -> bool:
-        """True if no marked block is bad (the store may still be incomplete)."""
-        return not self.bad
+        """True if no marked block is bad and nothing differs from the manifest (the
+        store may still be incomplete)."""
+        return not self.bad and not self.changed
 
     @property
     def complete(self) -> bool:
-        """True if every block is marked and intact."""
-        return len(self.good) == self.n_blocks
+        """True if every block is marked and intact and nothing differs from the manifest."""
+        return len(self.good) == self.n_blocks and not self.changed
 
     def text(self) -> str:
-        state = "complete" if self.complete else f"{len(self.missing):,} not computed yet"
+        if self.changed:
+            state = f"CHANGED after it was made ({len(self.changed):,} difference(s))"
+        else:
+            state = "complete" if self.complete else f"{len(self.missing):,} not computed yet"
         lines = [
             f"{self.path}: {len(self.good):,} of {self.n_blocks:,} blocks verified, "
             f"{len(self.bad):,} bad, {state}"
         ]
+        lines += [f"  changed: {why}" for why in self.changed]
         lines += [f"  bad block {i}: {why}" for i, why in sorted(self.bad.items())]
         lines += [f"  ignored {self.path / DONE / name}: {why}" for name, why in sorted(self.stray.items())]
-        if self.bad:
+        if not self.manifest:
+            lines.append(f"  warning: the store {OLD_STORE}")
+        if self.changed:
+            lines.append("  its numbers cannot be trusted and a resumed sweep refuses it: "
+                         "remove the store and run the sweep again")
+        elif self.bad:
             lines.append("  run the same sweep again to compute the bad blocks again")
         return "\n".join(lines)
 
 
 def verify_store(path: str | os.PathLike[str]) -> StoreVerification:
-    """Check a sweep store against the checksums its blocks recorded: every marked
-    block's chunk files must be present (or absent, where Zarr wrote none) with the
-    recorded CRC-32, and its marker parse, match its digest and hold possible counts.
+    """Check a sweep store against the checksums its blocks recorded and against its
+    manifest: every marked block's chunk files must be present (or absent, where Zarr
+    wrote none) with the recorded CRC-32, and its marker parse, match its digest and
+    hold possible counts; every metadata document (``.zarray``, ``.zattrs``,
+    ``.zgroup``, the consolidated ``.zmetadata``) must hold what it held when the
+    store was created, property by property, and every coordinate chunk its SHA-256.
 
-    Returns a :class:`StoreVerification` naming the bad blocks and why; the store is
-    not changed (a resumed sweep computes the bad blocks again).  Raises
+    Returns a :class:`StoreVerification` naming the bad blocks and each difference;
+    the store is not changed (a resumed sweep computes the bad blocks again, and
+    refuses a store whose metadata or coordinates changed).  Raises
     :class:`StoreMismatchError` if PATH is not a tetherjax sweep store."""
     path = Path(path)
     if not (path / DONE).is_dir():
         raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
-    blocks, _, _ = _layout(path)
-    good, bad, stray = _verified(path)
-    missing = tuple(i for i in range(blocks.n) if i not in good and i not in bad)
-    return StoreVerification(path, blocks.n, tuple(sorted(good)), bad, missing, stray)
+    attrs, changed, has_manifest = _integrity(path)
+    layout = _layout(path, attrs)
+    good, bad, stray = _verified(path, layout)
+    n = layout[0].n
+    missing = tuple(i for i in range(n) if i not in good and i not in bad)
+    return StoreVerification(path, n, tuple(sorted(good)), bad, missing, stray, changed, has_manifest)
+
+
+def open_store(path: str | os.PathLike[str], *, check_chunks: bool = False) -> "xr.Dataset":
+    """Open a sweep store lazily (:func:`xarray.open_zarr`) after checking it.
+
+    The store's metadata and coordinate chunks are compared with its manifest and
+    its markers are read; with ``check_chunks`` every chunk file is also checked
+    against its marker's CRC-32 (:func:`verify_store`: one read of the whole store).
+    Each difference, bad block or block not computed yet (it reads as NaN, or False)
+    and a store made before manifests give a :class:`StoreIntegrityWarning` naming
+    them; the Dataset is returned all the same, for inspection.  A store without its
+    consolidated metadata is opened from its arrays' own metadata.
+
+    Raises :class:`StoreMismatchError` if PATH is not a tetherjax sweep store, and
+    ValueError (one line, naming the store and the first difference) if xarray
+    cannot open it."""
+    import warnings
+
+    path = Path(path)
+    if check_chunks:
+        result = verify_store(path)
+    else:
+        if not (path / DONE).is_dir():
+            raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
+        attrs, changed, has_manifest = _integrity(path)
+        layout = _layout(path, attrs)
+        good = tuple(sorted(_done(path, layout)))
+        n = layout[0].n
+        missing = tuple(i for i in range(n) if i not in good)
+        result = StoreVerification(path, n, good, {}, missing, {}, changed, has_manifest)
+    problems = [*result.changed] + [f"bad block {i}: {why}" for i, why in sorted(result.bad.items())]
+    if result.missing:
+        problems.append(f"{len(result.missing):,} of {result.n_blocks:,} blocks not computed yet "
+                        "(they read as NaN, or False)")
+    if not result.manifest:
+        problems.append(f"the store {OLD_STORE}")
+    if problems:
+        warnings.warn(f"{path}: " + "; ".join(problems), StoreIntegrityWarning, stacklevel=2)
+    return _open_dataset(path, result.changed)
+
+
+def _open_dataset(path: Path, changed: Sequence[str] = ()) -> "xr.Dataset":
+    """``xarray.open_zarr`` of the store (from its arrays' own metadata if the
+    consolidated metadata are gone), or ValueError in one line naming the store, what
+    xarray said, and the first of the differences ``changed``."""
+    import xarray as xr
+
+    consolidated = (path / integrity.CONSOLIDATED).is_file()
+    try:
+        return xr.open_zarr(str(path), consolidated=consolidated)
+    except Exception as exc:  # noqa: BLE001 - whatever xarray or zarr says, in one line
+        why = f"; it was changed after it was made: {changed[0]}" if changed else ""
+        raise ValueError(f"{path} cannot be opened ({type(exc).__name__}: {exc}){why}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -566,8 +719,6 @@ def sweep_to_store(
     this process's unmarked blocks into the store, return it opened lazily."""
     import contextlib
 
-    import xarray as xr
-
     from .lock import store_lock
     from .sharding import process_info
 
@@ -578,7 +729,7 @@ def sweep_to_store(
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
         _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
-    return xr.open_zarr(str(path), consolidated=True)
+    return _open_dataset(path)
 
 
 def _sweep_into(
