@@ -306,10 +306,11 @@ def _read_attrs(path: Path) -> dict[str, Any]:
         return {}
 
 
-def _integrity(path: Path) -> tuple[dict[str, Any], tuple[str, ...], bool]:
+def _integrity(path: Path, check: bool = True) -> tuple[dict[str, Any], tuple[str, ...], bool]:
     """The store's root attributes as it was created (from its manifest, if it has
     one that can be trusted; else as read now), every difference between the store
-    and its manifest (one line each), and whether the store has a manifest."""
+    and its manifest (one line each; none looked for unless ``check``), and whether
+    the store has a manifest."""
     try:
         manifest = integrity.read_manifest(path, META)
     except integrity.MarkerError as exc:
@@ -327,7 +328,7 @@ def _integrity(path: Path) -> tuple[dict[str, Any], tuple[str, ...], bool]:
         dims = json.loads(attrs["tetherjax_spec"])["dims"]
     except (KeyError, TypeError, ValueError):
         return attrs, (f"manifest {path / META / 'manifest.json'} holds no sweep specification",), True
-    return attrs, tuple(integrity.check_manifest(path, META, manifest, dims)), True
+    return attrs, tuple(integrity.check_manifest(path, META, manifest, dims) if check else ()), True
 
 
 def _changed(path: Path, differences: Sequence[str]) -> StoreMismatchError:
@@ -388,7 +389,7 @@ def _layout(path: Path, attrs: Mapping[str, Any] | None = None) -> tuple[_Blocks
     """The store's blocks and its λ-dependent and λ-free variables, from its root
     attributes ``attrs`` (default: as created, see :func:`_integrity`)."""
     if attrs is None:
-        attrs = _integrity(path)[0]
+        attrs = _integrity(path, check=False)[0]
     if "tetherjax_fingerprint" not in attrs:
         raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
     try:
@@ -581,11 +582,16 @@ def _open_dataset(path: Path, changed: Sequence[str] = ()) -> "xr.Dataset":
     """``xarray.open_zarr`` of the store (from its arrays' own metadata if the
     consolidated metadata are gone), or ValueError in one line naming the store, what
     xarray said, and the first of the differences ``changed``."""
+    import warnings
+
     import xarray as xr
 
     consolidated = (path / integrity.CONSOLIDATED).is_file()
     try:
-        return xr.open_zarr(str(path), consolidated=consolidated)
+        with warnings.catch_warnings():
+            # Without consolidated metadata Zarr lists the folder: .tetherjax is ours.
+            warnings.filterwarnings("ignore", message=f"Object at {META} is not recognized")
+            return xr.open_zarr(str(path), consolidated=consolidated)
     except Exception as exc:  # noqa: BLE001 - whatever xarray or zarr says, in one line
         why = f"; it was changed after it was made: {changed[0]}" if changed else ""
         raise ValueError(f"{path} cannot be opened ({type(exc).__name__}: {exc}){why}") from None
