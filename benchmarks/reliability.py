@@ -5,6 +5,7 @@ way a cluster, a user or a full disk would, and counts how often the store ends
 byte-identical to the store of one uninterrupted run.
 
     python benchmarks/reliability.py [--kills 12] [--terms 6] [--writers 4] [--damage 12]
+                                     [--metadata 51] [--only metadata,...]
 
 Trials:
   kill     SIGKILL at a random moment (possibly several times), then resume
@@ -13,6 +14,14 @@ Trials:
   damage   a finished store with chunks deleted / overwritten / truncated, markers
            edited / unparseable / stray: `tetherjax verify` must flag it, resume
            must repair it
+  metadata a finished store with one coordinate chunk or metadata document changed
+           (issue 27): a flipped byte in a coordinate chunk, an array's dtype, shape,
+           chunks, fill value, order, compressor or filters, an attribute that changes
+           decoded values (scale_factor, add_offset, _FillValue, missing_value, units,
+           calendar) in .zattrs and .zmetadata or in .zmetadata only, reversed
+           dimension names, a deleted metadata document: `tetherjax verify` must name
+           it (exit 1), a resumed sweep must refuse it in one line (exit 2) and leave
+           it byte for byte as it was
   disk     a real 1-MiB tmpfs (needs root; skipped otherwise): NetCDF output and a
            store that do not fit; one line + exit 2, nothing at the final name; the
            store resumes to identical once the disk is grown
@@ -23,6 +32,7 @@ never left behind either).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import shutil
@@ -73,6 +83,7 @@ class Campaign:
         self.notes: list[str] = []
         self.n = 0
         self.early_terms = 0
+        self.counts: dict[str, list[int]] = {}  # kind: [tried, detected, refused]
 
     def start(self, store: Path, out: Path | None = None, quiet=True) -> subprocess.Popen:
         args = [sys.executable, "-c", CODE, "sweep", str(self.toml), "--store", str(store),
@@ -90,11 +101,11 @@ class Campaign:
         self.n += 1
         return self.work / f"{name}-{self.n}.zarr"
 
-    def record(self, kind: str, ok: bool, note: str = "") -> None:
+    def record(self, kind: str, ok: bool, note: str = "", word: str = "identical") -> None:
         self.results.setdefault(kind, []).append(ok)
         if not ok:
             self.notes.append(f"{kind}: {note}")
-        print(f"  {kind:8s} trial {len(self.results[kind]):3d}: {'identical' if ok else 'FAILED ' + note}",
+        print(f"  {kind:8s} trial {len(self.results[kind]):3d}: {word if ok else 'FAILED ' + note}",
               flush=True)
 
     def identical(self, store: Path) -> bool:
@@ -180,6 +191,78 @@ class Campaign:
         self.record("damage", flagged and same, f"{how} on {victim.name}: verify {check.returncode}, "
                     f"resume {r.returncode}, identical {same}")
 
+    DECODING = {"scale_factor": 2.0, "add_offset": 1.0, "_FillValue": 0.0, "missing_value": 0.0,
+                "units": "furlong", "calendar": "noleap"}
+
+    def _mutate(self, key: str, value):
+        """Another value for the .zarray property ``key`` (one a reader would act on)."""
+        if key == "dtype":
+            return value.replace("<", ">") if "<" in value else "|u1"
+        if key in ("shape", "chunks"):
+            return [value[0] + 1, *value[1:]]
+        if key == "fill_value":
+            return {"NaN": 0.0, None: 0, False: True}.get(value, None)
+        if key == "order":
+            return "F"
+        if key == "compressor":
+            return None if value else {"id": "zlib", "level": 1}
+        return [{"id": "delta", "dtype": "<f8"}]  # filters
+
+    def metadata(self) -> None:
+        store = self.fresh("metadata")
+        shutil.copytree(self.work / "reference.zarr", store)
+        meta = json.loads((store / ".zmetadata").read_text())
+        arrays = sorted(k.split("/")[0] for k in meta["metadata"] if k.endswith("/.zarray"))
+        name = self.rng.choice(arrays)
+        how = self.rng.choice(["flip coordinate byte", "change property", "add decoding attribute",
+                               "in .zmetadata only", "delete document", "reverse dimensions"])
+        if how == "reverse dimensions":
+            name = self.rng.choice([a for a in arrays if len(meta["metadata"][f"{a}/.zattrs"]
+                                                                ["_ARRAY_DIMENSIONS"]) > 1])
+
+        def change(key: str, edit, file_too: bool = True) -> None:
+            edit(meta["metadata"][key])
+            (store / ".zmetadata").write_text(json.dumps(meta))
+            if file_too:
+                doc = json.loads((store / key).read_text())
+                edit(doc)
+                (store / key).write_text(json.dumps(doc))
+
+        if how == "flip coordinate byte":
+            named = f"{self.rng.choice(['ea_m', 'lam', 'rho_cds_m'])}/0"
+            data = bytearray((store / named).read_bytes())
+            data[self.rng.randrange(len(data))] ^= 1 << self.rng.randrange(8)
+            (store / named).write_bytes(bytes(data))
+        elif how == "change property":
+            named = f"{name}/.zarray"
+            prop = self.rng.choice(["dtype", "shape", "chunks", "fill_value", "order", "compressor", "filters"])
+            change(named, lambda d: d.update({prop: self._mutate(prop, d[prop])}))
+            how += f" {prop}"
+        elif how in ("add decoding attribute", "in .zmetadata only"):
+            named = f"{name}/.zattrs"
+            attr = self.rng.choice(sorted(self.DECODING))
+            change(named, lambda d: d.update({attr: self.DECODING[attr]}), how != "in .zmetadata only")
+            how += f" {attr}"
+        elif how == "reverse dimensions":
+            named = f"{name}/.zattrs"
+            change(named, lambda d: d.update(_ARRAY_DIMENSIONS=d["_ARRAY_DIMENSIONS"][::-1]))
+        else:
+            named = self.rng.choice([".zmetadata", ".zattrs", ".zgroup", f"{name}/.zarray", f"{name}/.zattrs"])
+            (store / named).unlink()
+        before = files(store)
+        check = subprocess.run([sys.executable, "-m", "tetherjax", "verify", str(store)], env=self.env,
+                               capture_output=True, text=True)
+        detected = check.returncode == 1 and named in check.stdout
+        r = self.run(store)
+        lines = [x for x in r.stderr.splitlines() if x.strip()]
+        refused = (r.returncode == 2 and len(lines) == 1 and "was changed after it was made" in lines[0]
+                   and files(store) == before)
+        self.counts.setdefault("metadata", [0, 0, 0])
+        self.counts["metadata"] = [a + b for a, b in zip(self.counts["metadata"], (1, detected, refused))]
+        self.record("metadata", detected and refused, f"{how} on {named}: verify {check.returncode} "
+                    f"(named: {named in check.stdout}), resume {r.returncode}: {r.stderr[-200:]!r}",
+                    word=f"named and refused ({how} on {named})")
+
     def disk(self) -> None:
         if os.geteuid() != 0 or not shutil.which("mount"):
             self.notes.append("disk: skipped (needs root to mount a tmpfs)")
@@ -217,12 +300,13 @@ def main() -> None:
     ap.add_argument("--terms", type=int, default=6)
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
+    ap.add_argument("--metadata", type=int, default=51)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--only", default="kill,term,writers,damage,disk",
+    ap.add_argument("--only", default="kill,term,writers,damage,metadata,disk",
                     help="comma-separated kinds of trial to run")
     args = ap.parse_args()
     only = set(args.only.split(","))
-    for kind in ("kills", "terms", "writers", "damage"):
+    for kind in ("kills", "terms", "writers", "damage", "metadata"):
         if kind.rstrip("s") not in only and kind not in only:
             setattr(args, kind, 0)
     with tempfile.TemporaryDirectory(prefix="tj-campaign-") as work:
@@ -236,6 +320,8 @@ def main() -> None:
             c.writers()
         for _ in range(args.damage):
             c.damage()
+        for _ in range(args.metadata):
+            c.metadata()
         if "disk" in only:
             c.disk()
         print("\nkind      trials  identical")
@@ -243,6 +329,9 @@ def main() -> None:
             print(f"{kind:8s} {len(oks):7d} {sum(oks):10d}")
         total = [x for oks in c.results.values() for x in oks]
         print(f"all      {len(total):7d} {sum(total):10d}")
+        for kind, (tried, detected, refused) in c.counts.items():
+            print(f"{kind}: {tried} corruptions tried, {detected} named by verify, "
+                  f"{refused} refused by resume (one line, store unchanged)")
         if c.early_terms:
             print(f"note: {c.early_terms} SIGTERM(s) arrived during start-up, before main() "
                   "installs its handler (default action, nothing written); sent again")

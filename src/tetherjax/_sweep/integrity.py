@@ -186,13 +186,11 @@ def scan_markers(folder: Path, n_blocks: int) -> tuple[dict[int, Path], dict[str
 # --------------------------------------------------------------------------- manifest
 
 
-def _relative_files(root: Path, folder: Path, skip: str | None = None) -> dict[str, Path]:
-    """Every file below ``folder`` by its key relative to ``root`` (``/``-separated),
-    leaving out the top-level folder ``skip``; links are listed, never followed."""
+def _relative_files(root: Path, folder: Path) -> dict[str, Path]:
+    """Every file below ``folder`` by its key relative to ``root`` (``/``-separated);
+    links to folders are not followed."""
     out = {}
-    for here, dirs, names in os.walk(folder):
-        if skip is not None and Path(here) == root:
-            dirs[:] = [d for d in dirs if d != skip]
+    for here, _, names in os.walk(folder):
         for name in names:
             path = Path(here) / name
             out[path.relative_to(root).as_posix()] = path
@@ -200,8 +198,18 @@ def _relative_files(root: Path, folder: Path, skip: str | None = None) -> dict[s
 
 
 def metadata_documents(store: Path, skip: str) -> dict[str, Path]:
-    """The store's Zarr metadata documents (key: path), outside its folder ``skip``."""
-    return {k: p for k, p in _relative_files(store, store, skip).items() if p.name in METADATA_NAMES}
+    """The store's Zarr metadata documents (key: path): the root group's and those of
+    every folder in it (its arrays; a sweep store has no nested groups), leaving out
+    the folder ``skip``.  Found by name, so chunk folders are never listed."""
+    out = {}
+    for entry in sorted(os.scandir(store), key=lambda e: e.name):
+        if entry.name in METADATA_NAMES and not entry.is_dir(follow_symlinks=False):
+            out[entry.name] = Path(entry.path)
+        elif entry.is_dir(follow_symlinks=False) and entry.name != skip:
+            for name in sorted(METADATA_NAMES):
+                if os.path.lexists(path := Path(entry.path) / name):
+                    out[f"{entry.name}/{name}"] = path
+    return out
 
 
 def sha256(path: Path) -> str | None:
