@@ -17,42 +17,18 @@ import xarray as xr
 import zarr
 
 import tetherjax as tj
-import tetherjax._sweep.grid as sweep_module
 from tetherjax._cli.main import main
 from tetherjax._sweep import integrity
 
-AXES = {
-    "ea_m": np.geomspace(0.3, 200.0, 5),
-    "lam": np.concatenate([[-1e-5], np.geomspace(1e-7, 1e-3, 7)]),
-    "rho_cds_m": np.geomspace(1e-11, 2e-8, 3),
-}
+from .test_store_integrity import files, small_tiles  # noqa: F401 - small tiles: an autouse fixture
+
 QUICK = ["stable", "lambda_crit", "X"]  # X is λ-free: an array without the lam dimension
-TOML = """name = "s"
-quantities = ["stable", "lambda_crit", "X"]
-[axes.ea_m]
-start = 0.3
-stop = 200.0
-num = 5
-spacing = "log"
-[axes.lam]
-start = 1e-7
-stop = 1e-3
-num = 8
-spacing = "log"
-[axes.rho_cds_m]
-start = 1e-11
-stop = 2e-8
-num = 3
-spacing = "log"
-"""
-
-
-@pytest.fixture(scope="module", autouse=True)
-def small_tiles():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(sweep_module, "TILE_POINTS", 64 * 64)
-        mp.setattr(sweep_module, "MAX_LAM_TILE", 64)
-        yield
+LOG_AXES = {"ea_m": (0.3, 200.0, 5), "lam": (1e-7, 1e-3, 7), "rho_cds_m": (1e-11, 2e-8, 3)}
+AXES = {n: np.geomspace(*a) for n, a in LOG_AXES.items()}
+AXES["lam"] = np.concatenate([[-1e-5], AXES["lam"]])
+TOML = f"name = \"s\"\nquantities = {json.dumps(QUICK)}\n" + "".join(
+    f"[axes.{n}]\nstart = {a}\nstop = {b}\nnum = {k}\nspacing = \"log\"\n" for n, (a, b, k) in LOG_AXES.items()
+)
 
 
 @pytest.fixture(scope="module")
@@ -60,10 +36,6 @@ def reference(tmp_path_factory, small_tiles):
     path = tmp_path_factory.mktemp("ref") / "ref.zarr"
     tj.sweep(AXES, quantities=QUICK, quiet=True, chunk_size=40, store=path)
     return path
-
-
-def files(store: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
 
 
 def resume(path: Path) -> None:
