@@ -229,7 +229,11 @@ def test_a_store_made_before_manifests_is_accepted_with_a_warning(reference, tmp
     assert files(path) == before
     with pytest.warns(tj.StoreIntegrityWarning, match="without store manifests"):
         tj.open_store(path).close()
-    # What every store has is still checked: its consolidated metadata.
+    # What every store has is still checked: its coordinates' values and its
+    # consolidated metadata.
+    flip(path, "lam/0")
+    assert tj.verify_store(path).changed == (
+        "coordinate lam: its values decode to other numbers than the sweep's axis (SHA-256 in tetherjax_spec)",)
     (path / ".zmetadata").unlink()
     assert ".zmetadata is missing" in tj.verify_store(path).changed[0]
     with pytest.raises(tj.StoreMismatchError, match=r"\.zmetadata is missing"):

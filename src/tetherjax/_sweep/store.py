@@ -38,8 +38,9 @@ refuses it (:class:`StoreMismatchError`, naming the first difference): unlike a 
 block, a changed ``dtype`` or ``scale_factor`` says nothing about which results are
 right.  :func:`verify_store` names every difference, and :func:`open_store` warns
 (:class:`StoreIntegrityWarning`) before it returns such a store.  A store made
-before manifests existed is accepted with a warning that only its blocks can be
-verified.
+before manifests existed is accepted with a warning: only its blocks, its
+coordinates' values (against the axis hashes of its specification) and the presence
+of its consolidated metadata can be verified.
 
 Fingerprint.  The store's attributes hold ``tetherjax_fingerprint``, the SHA-256 of
 the sweep's specification (dimension order, every axis value, fixed parameters,
@@ -319,16 +320,37 @@ def _integrity(path: Path, check: bool = True) -> tuple[dict[str, Any], tuple[st
         attrs = _read_attrs(path)
         if integrity.MANIFEST_ATTR in attrs:
             return attrs, (f"manifest {path / META / 'manifest.json'} is missing",), True
-        # Made before manifests: only what every tetherjax store has can be checked.
-        if not (path / integrity.CONSOLIDATED).is_file():
-            return attrs, (integrity.missing_document(integrity.CONSOLIDATED),), False
-        return attrs, (), False
+        return attrs, _unmanifested_differences(path, attrs) if check else (), False
     attrs = manifest.get("metadata", {}).get(".zattrs", {})
     try:
         dims = json.loads(attrs["tetherjax_spec"])["dims"]
     except (KeyError, TypeError, ValueError):
         return attrs, (f"manifest {path / META / 'manifest.json'} holds no sweep specification",), True
     return attrs, tuple(integrity.check_manifest(path, META, manifest, dims) if check else ()), True
+
+
+def _unmanifested_differences(path: Path, attrs: Mapping[str, Any]) -> tuple[str, ...]:
+    """What can be checked in a store made before manifests, from what every tetherjax
+    store has: its consolidated metadata exist, and its coordinates, decoded as
+    xarray would decode them, hash to the axis values of its specification."""
+    if not (path / integrity.CONSOLIDATED).is_file():
+        return (integrity.missing_document(integrity.CONSOLIDATED),)
+    try:
+        axes = json.loads(attrs["tetherjax_spec"])["axes"]
+        group = _import_zarr().open_group(str(path), mode="r")
+    except Exception:  # noqa: BLE001 - not readable as a sweep store: _layout says so
+        return ()
+    lines = []
+    for n, axis in axes.items():
+        try:
+            values = np.ascontiguousarray(group[n][:], dtype="<f8")
+        except Exception as exc:  # noqa: BLE001 - any failure to read is a difference
+            lines.append(f"coordinate {n} cannot be read ({type(exc).__name__}: {exc})")
+            continue
+        if _digest(values.tobytes()) != axis.get("sha256"):
+            lines.append(f"coordinate {n}: its values decode to other numbers than the sweep's "
+                         "axis (SHA-256 in tetherjax_spec)")
+    return tuple(lines)
 
 
 def _changed(path: Path, differences: Sequence[str]) -> StoreMismatchError:
@@ -341,8 +363,8 @@ def _changed(path: Path, differences: Sequence[str]) -> StoreMismatchError:
 
 
 OLD_STORE = (
-    "was made by a tetherjax without store manifests: its blocks are verified, but its "
-    "coordinates and metadata cannot be"
+    "was made by a tetherjax without store manifests: its blocks and coordinate values "
+    "are verified, but its metadata cannot be"
 )
 
 
@@ -470,8 +492,9 @@ class StoreVerification:
         changed: one line for each difference between the store's metadata or
             coordinate chunks and its manifest (the document or chunk, so the array,
             and the property), issue 27.
-        manifest: False for a store made before manifests (its coordinates and
-            metadata cannot be verified; ``changed`` is then empty).
+        manifest: False for a store made before manifests (its metadata cannot be
+            verified; ``changed`` then covers only its coordinates' values and its
+            consolidated metadata's presence).
     """
 
     path: Path
