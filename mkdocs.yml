@@ -31,8 +31,14 @@ plugins:
             show_root_full_path: false
             heading_level: 3
             members_order: source
-            show_signature_annotations: false
+            show_signature_annotations: true
+            signature_crossrefs: true
             separate_signature: true
+            show_symbol_type_heading: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+            extensions:
+              - docs/support/griffe_public_names.py:PublicNames
 markdown_extensions:
   - admonition
   - tables
@@ -61,4 +67,13 @@ nav:
       - Sweep-file schema: reference/sweep-files.md
       - Risk-file schema: reference/risk-files.md
       - Command line: reference/cli.md
-      - Python API: reference/api.md
+      - Python API:
+          - reference/api/index.md
+          - The Note's kernels: reference/api/kernels.md
+          - Boundaries and gradients: reference/api/boundaries.md
+          - Criticality of the onset: reference/api/criticality.md
+          - Sweeps, stores and maps: reference/api/sweeps.md
+          - Nonlinear simulation: reference/api/simulation.md
+          - Physical inputs and atmospheres: reference/api/physics.md
+          - Risk under uncertainty: reference/api/risk.md
+          - Your own model: reference/api/models.md

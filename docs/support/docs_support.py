@@ -45,10 +45,3 @@ def public_names() -> list[str]:
             if not name.startswith("_") and name not in names:
                 names.append(name)
     return names
-
-
-def api_reference_markdown() -> str:
-    out = []
-    for name in public_names():
-        out.append(f"::: tetherjax.{name}\n")
-    return "\n".join(out)

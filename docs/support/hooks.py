@@ -2,9 +2,10 @@
 
 * Puts ``docs/support`` on ``sys.path`` so that the pages' executed code blocks can
   ``import docs_support`` (figures as inline PNGs, tables from data).
-* Expands ``<!-- api-reference -->`` into one mkdocstrings directive per public name of
-  ``tetherjax`` (everything ``tetherjax/__init__.py`` re-exports), so the API reference
-  can never miss a name.
+* Expands ``<!-- api-reference: TOPIC -->`` on the pages of ``docs/reference/api/``
+  into one mkdocstrings directive per public name of ``tetherjax`` on that topic
+  (``api_topics.py``); a public name that no topic claims stops the build, so the API
+  reference can never miss a name.
 """
 
 from __future__ import annotations
@@ -24,9 +25,10 @@ def on_config(config, **kwargs):
 
 
 def on_page_markdown(markdown, page, config, files, **kwargs):
-    marker = "<!-- api-reference -->"
-    if marker not in markdown:
-        return markdown
-    import docs_support
+    import re
 
-    return markdown.replace(marker, docs_support.api_reference_markdown())
+    if "<!-- api-reference" not in markdown:
+        return markdown
+    import api_topics
+
+    return re.sub(r"<!-- api-reference: (\w+) -->", lambda m: api_topics.page_markdown(m.group(1)), markdown)
