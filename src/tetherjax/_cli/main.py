@@ -1,6 +1,6 @@
 """Command-line interface: ``tetherjax <command> ...``.
 
-Each command lives in its own ``_cmd_*.py`` module exposing ``register(subparsers)``;
+Each command lives in its own module of ``tetherjax._cli`` exposing ``register(subparsers)``;
 heavy imports (matplotlib, xarray) happen inside the commands, so ``tetherjax --help``
 stays fast.  Errors the user can fix (bad parameters, bad files) are reported as one
 line on stderr with exit status 2, never as a traceback.
@@ -28,11 +28,45 @@ COMMAND_MODULES = (
 
 class _Parser(argparse.ArgumentParser):
     """argparse that also reads "-2e-9" as a negative number, not as an option, so
-    that a negative value reaches the physical checks and their message."""
+    that a negative value reaches the physical checks and their message; reports a
+    usage error as one line, and an unknown option with the nearest known one
+    ("did you mean --lam?"; Python 3.11's argparse suggests nothing)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$")
+
+    def parse_args(self, args=None, namespace=None):
+        namespace, extras = self.parse_known_args(args, namespace)
+        if extras:
+            # Name the command's own options: the unknown flag was given to it.
+            parser = self._command_parser(namespace) or self
+            parser.error(f"unrecognized arguments: {' '.join(extras)}"
+                         + parser._suggestions(extras))
+        return namespace
+
+    def _command_parser(self, namespace) -> "argparse.ArgumentParser | None":
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return action.choices.get(getattr(namespace, action.dest, None))
+        return None
+
+    def _suggestions(self, extras: list[str]) -> str:
+        from .._files.reader import suggestion
+
+        known = [s for a in self._actions for s in a.option_strings if s.startswith("--")]
+        hints = []
+        for word in extras:
+            flag = word.split("=", 1)[0]
+            if flag.startswith("--"):
+                hint = suggestion(flag, known)
+                if hint:
+                    hints.append(f"{flag}: {hint.strip(' ()')}")
+        return f" ({'; '.join(hints)})" if hints else ""
+
+    def error(self, message: str):
+        """One line, exit status 2 (argparse prints the usage too)."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 class CLIError(Exception):
@@ -111,15 +145,31 @@ def _enable_compilation_cache() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``, as the console
-    script does); returns the exit status."""
-    import os
+    script does); returns the exit status.
 
+    SIGTERM is handled from the first statement on (building the parser imports the
+    commands; a SIGTERM there, or while JAX starts, ends with one line and status
+    143 like one during the command), and the arguments are parsed before anything
+    else is imported or started."""
+    previous = _handle_sigterm()
+    command = next((a for a in (sys.argv[1:] if argv is None else argv)
+                    if not a.startswith("-")), "")
+    args = None
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
+        _enable_compilation_cache()
+        return _run(args)
+    except (KeyboardInterrupt, Terminated) as exc:
+        return _stopped(exc, argv, command, getattr(args, "store", None))
+    finally:
+        _restore_sigterm(previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from .._model.params import ParameterError
 
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    _enable_compilation_cache()
-    previous = _handle_sigterm()
     try:
         result = args.func(args)
     except BrokenPipeError:  # output piped into `head` and closed: not an error
@@ -128,27 +178,30 @@ def main(argv: list[str] | None = None) -> int:
     except (CLIError, ParameterError, ValueError, FileNotFoundError, OSError) as exc:
         print(f"tetherjax {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, Terminated) as exc:
-        # Everything written so far is consistent (markers and outputs are renamed
-        # into place): a store sweep resumes where it stopped.
-        _quiet_asyncio()
-        terminated = isinstance(exc, Terminated)
-        what = "terminated (SIGTERM)" if terminated else "interrupted"
-        hint = "; run the same command again to resume the store" if getattr(args, "store", None) else ""
-        print(f"tetherjax {args.command}: {what}{hint}", file=sys.stderr)
-        code = 143 if terminated else 130
-        if argv is None:
-            # The command line (not a caller of main([...])): leave at once.  An
-            # interpreter shutdown would first let Zarr's I/O threads and their
-            # closed event loop print tracebacks ("Event loop is closed") after
-            # the one line; everything is already consistent on disk.
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
-        return code
-    finally:
-        _restore_sigterm(previous)
     return int(result or 0)
+
+
+def _stopped(exc: BaseException, argv, command: str, store) -> int:
+    """One line for Ctrl-C or SIGTERM; 130 or 143."""
+    import os
+
+    # Everything written so far is consistent (markers and outputs are renamed
+    # into place): a store sweep resumes where it stopped.
+    _quiet_asyncio()
+    terminated = isinstance(exc, Terminated)
+    what = "terminated (SIGTERM)" if terminated else "interrupted"
+    hint = "; run the same command again to resume the store" if store else ""
+    print(f"tetherjax{' ' + command if command else ''}: {what}{hint}", file=sys.stderr)
+    code = 143 if terminated else 130
+    if argv is None:
+        # The command line (not a caller of main([...])): leave at once.  An
+        # interpreter shutdown would first let Zarr's I/O threads and their
+        # closed event loop print tracebacks ("Event loop is closed") after
+        # the one line; everything is already consistent on disk.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 class Terminated(BaseException):

@@ -79,6 +79,15 @@ def register(subparsers) -> None:
             "(from a short timed probe) without computing the sweep"
         ),
     )
+    parser.add_argument(
+        "--allow-import",
+        action="store_true",
+        help=(
+            "let the file's model = \"package.module:attribute\" import that module (runs "
+            "its code); without it a file may name only registered models (tetherjax.models "
+            "entry points, e.g. reel)"
+        ),
+    )
     parser.set_defaults(func=run)
 
 
@@ -102,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         from .._sweep.store import dry_run
 
-        spec = load_sweep_file(args.file)
+        spec = load_sweep_file(args.file, allow_import=args.allow_import)
         plan = dry_run(
             spec.axes,
             spec.fixed,
@@ -122,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         chunk_size=args.chunk_size,
         store=args.store,
         devices=args.devices,
+        allow_import=args.allow_import,
     )
     if not args.quiet:
         print(summary(result))

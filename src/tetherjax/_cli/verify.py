@@ -24,8 +24,12 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
 
+    from pathlib import Path
+
     from .._sweep.store import verify_store
 
+    if not Path(args.store).exists():
+        raise FileNotFoundError(f"{args.store}: no such store (nothing exists at that path)")
     result = verify_store(args.store)
     if args.json:
         print(json.dumps({

@@ -26,15 +26,13 @@ f107a, ap, ...; or ``model = "exponential"`` with rho0, scale_height, h0, or
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
-import tomllib
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._files.reader import Checker, kind, read_toml
 from .distributions import DISTRIBUTIONS, LogNormal, RiskInputError
 
 TOP_KEYS = ("name", "description", "samples", "seed", "method", "interval", "confidence",
@@ -50,6 +48,13 @@ DIST_KEYS = {
     "truncated_normal": ("mean", "std", "low", "high"),
     "samples": ("values",),
 }
+
+
+MAX_SAMPLES = 2**62
+"""Most samples (and the largest ``chunk_size``): sample indices are 64-bit integers."""
+
+MAX_SEED = 2**63 - 1
+"""Largest ``seed``: ``jax.random.key`` takes a 64-bit signed integer."""
 
 
 class RiskFileError(ValueError):
@@ -77,194 +82,176 @@ class RiskSpec:
     interval: str = "wilson"
 
 
-def _err(path: Path, key: str, message: str) -> RiskFileError:
-    return RiskFileError(f"{path}: {key}: {message}")
-
-
-def _number(path, value, key) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _err(path, key, f"{value!r} is not a finite number")
-    return float(value)
-
-
-def _table(path, value, key) -> dict:
-    if not isinstance(value, Mapping):
-        raise _err(path, key, f"must be a table, got {type(value).__name__}")
-    return dict(value)
-
-
-def _keys(path, table, key, allowed) -> None:
-    for k in table:
-        if k not in allowed:
-            raise _err(path, f"{key}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
-
-
-def _distribution(path: Path, name: str, table: Any):
+def _distribution(c: Checker, name: str, table: Any):
     key = f"inputs.{name}"
-    t = _table(path, table, key)
+    t = dict(c.table(table, key))
     kind = t.pop("distribution", None)
-    if kind not in DISTRIBUTIONS:
-        raise _err(path, f"{key}.distribution", f"{kind!r} is not one of "
-                   f"{', '.join(DISTRIBUTIONS)}")
-    _keys(path, t, key, DIST_KEYS[kind])
+    if kind is None:
+        raise c.error(f"{key}.distribution", f"missing: one of {', '.join(DISTRIBUTIONS)}")
+    kind = c.string(kind, f"{key}.distribution", tuple(DISTRIBUTIONS))
+    c.keys(t, key, DIST_KEYS[kind])
     try:
         if kind == "samples":
             values = t.get("values")
-            if not isinstance(values, list):
-                raise _err(path, f"{key}.values", "must be an array of numbers")
-            return DISTRIBUTIONS[kind]([_number(path, v, f"{key}.values") for v in values])
-        args = {k: _number(path, v, f"{key}.{k}") for k, v in t.items()}
+            if not isinstance(values, list) or not values:
+                raise c.error(f"{key}.values", "must be a non-empty array of numbers")
+            return DISTRIBUTIONS[kind]([c.number(v, f"{key}.values[{i}]")
+                                        for i, v in enumerate(values)])
+        args = {k: c.number(v, f"{key}.{k}") for k, v in t.items()}
         if kind == "lognormal" and ("median" in args or "gsd" in args):
             if set(args) != {"median", "gsd"}:
-                raise _err(path, key, "give mu and sigma, or median and gsd")
+                raise c.error(key, "give mu and sigma, or median and gsd")
             return LogNormal.from_median(args["median"], args["gsd"])
         need = [k for k in DIST_KEYS[kind] if k not in args
                 and not (kind == "truncated_normal" and k in ("low", "high"))
                 and not (kind == "lognormal" and k in ("median", "gsd"))]
         if need:
-            raise _err(path, key, f"missing {', '.join(need)}")
+            raise c.error(key, f"missing {', '.join(need)}")
         return DISTRIBUTIONS[kind](**args)
     except RiskInputError as exc:
-        raise _err(path, key, str(exc)) from None
+        raise c.error(key, str(exc)) from None
 
 
-def _atmosphere(path: Path, table: Any):
+ATMOSPHERE_MODELS = ("msis", "exponential")
+
+
+def _atmosphere(c: Checker, table: Any):
     from .._physics.atmosphere import ExponentialAtmosphere
     from .._physics.msis import MSISAtmosphere
 
-    t = _table(path, table, "atmosphere")
-    model = t.pop("model", "msis")
+    t = dict(c.table(table, "atmosphere"))
+    model = c.string(t.pop("model", "msis"), "atmosphere.model", ATMOSPHERE_MODELS)
     try:
         if model == "msis":
             preset = t.pop("preset", None)
-            tabulate = t.pop("tabulate", False)
+            if preset is not None:
+                preset = c.string(preset, "atmosphere.preset")
+            tabulate = c.boolean(t.pop("tabulate", False), "atmosphere.tabulate")
             levels = t.pop("f107_levels", None)
-            kw = {k: (_number(path, v, f"atmosphere.{k}") if k not in ("date", "orbit_average")
-                      else v) for k, v in t.items()}
+            kw: dict[str, Any] = {}
+            for k, v in t.items():
+                if k == "orbit_average":
+                    kw[k] = c.boolean(v, f"atmosphere.{k}")
+                elif k == "date":
+                    kw[k] = c.date(v, "atmosphere.date")
+                else:
+                    kw[k] = c.number(v, f"atmosphere.{k}")
             atm = MSISAtmosphere.from_preset(preset, **kw) if preset is not None \
                 else MSISAtmosphere(**kw)
             if not tabulate:
                 if levels is not None:
-                    raise _err(path, "atmosphere.f107_levels", "needs tabulate = true")
+                    raise c.error("atmosphere.f107_levels", "needs tabulate = true")
                 return atm
             # The traceable NRLMSIS table (F10.7 levels: f107 becomes an input, with the
             # 81-day mean equal to it and Ap fixed).
-            if not hasattr(atm, "tabulate"):
-                raise _err(path, "atmosphere.tabulate", "this tetherjax has no tabulated "
-                           "NRLMSIS")
             if levels is not None:
                 if not isinstance(levels, list) or len(levels) < 2:
-                    raise _err(path, "atmosphere.f107_levels", "must be at least two numbers")
-                levels = [_number(path, v, "atmosphere.f107_levels") for v in levels]
+                    raise c.error("atmosphere.f107_levels", f"must be an array of at least two "
+                                  f"numbers, got {kind(levels)}")
+                levels = [c.number(v, f"atmosphere.f107_levels[{i}]") for i, v in enumerate(levels)]
                 return atm.tabulate(f107=np.asarray(levels))
             return atm.tabulate()
-        if model == "exponential":
-            if t.pop("note", False):
-                if t:
-                    raise _err(path, "atmosphere", "note = true takes no other keys")
-                return ExponentialAtmosphere.note()
-            return ExponentialAtmosphere(**{k: _number(path, v, f"atmosphere.{k}")
-                                            for k, v in t.items()})
-    except TypeError as exc:
-        raise _err(path, "atmosphere", str(exc)) from None
-    raise _err(path, "atmosphere.model", f"{model!r} is not 'msis' or 'exponential'")
+        if c.boolean(t.pop("note", False), "atmosphere.note"):
+            if t:
+                raise c.error("atmosphere", "note = true takes no other keys")
+            return ExponentialAtmosphere.note()
+        return ExponentialAtmosphere(**{k: c.number(v, f"atmosphere.{k}") for k, v in t.items()})
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, RiskFileError):
+            raise
+        raise c.error("atmosphere", str(exc)) from None
 
 
-def _system(path: Path, table: Any):
+def _system(c: Checker, table: Any):
     from .._physics.system import System
 
-    t = _table(path, table, "system")
+    t = c.table(table, "system")
     try:
-        return System.note(**{k: _number(path, v, f"system.{k}") for k, v in t.items()})
-    except TypeError as exc:
-        raise _err(path, "system", str(exc)) from None
+        return System.note(**{k: c.number(v, f"system.{k}") for k, v in t.items()})
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, RiskFileError):
+            raise
+        raise c.error("system", str(exc)) from None
 
 
-def _curve(path: Path, table: Any) -> np.ndarray:
-    t = _table(path, table, "curve")
-    _keys(path, t, "curve", CURVE_KEYS)
+def _curve(c: Checker, table: Any) -> np.ndarray:
+    t = c.table(table, "curve")
+    c.keys(t, "curve", CURVE_KEYS)
     if "values" in t:
-        vals = np.asarray([_number(path, v, "curve.values") for v in t["values"]])
+        if not isinstance(t["values"], list):
+            raise c.error("curve.values", f"must be an array of numbers, got {kind(t['values'])}")
+        vals = np.asarray([c.number(v, f"curve.values[{i}]") for i, v in enumerate(t["values"])])
     else:
-        try:
-            start, stop = _number(path, t["start"], "curve.start"), _number(path, t["stop"], "curve.stop")
-            num = int(t.get("num", 9))
-        except KeyError as exc:
-            raise _err(path, "curve", f"missing {exc.args[0]} (give values, or start, stop, num)") from None
-        if not (0 < start < stop) or not 2 <= num <= 200:
-            raise _err(path, "curve", "need 0 < start < stop and 2 <= num <= 200")
+        missing = [k for k in ("start", "stop") if k not in t]
+        if missing:
+            raise c.error("curve", f"missing {', '.join(missing)} (give values, or start, stop, num)")
+        start, stop = c.number(t["start"], "curve.start"), c.number(t["stop"], "curve.stop")
+        num = c.integer(t.get("num", 9), "curve.num", 2, 200)
+        if not 0 < start < stop:
+            raise c.error("curve", f"need 0 < start < stop, got start = {start!r}, stop = {stop!r}")
         vals = np.geomspace(start, stop, num)
     if vals.size < 2 or np.any(vals <= 0):
-        raise _err(path, "curve.values", "need at least two positive values")
+        raise c.error("curve.values", "need at least two positive values")
     return np.sort(vals)
 
 
+def _design(c: Checker, table: Any) -> dict[str, Any]:
+    design = dict(c.table(table, "design"))
+    c.keys(design, "design", DESIGN_KEYS)
+    for k in ("name", "target", "lo", "hi"):
+        if k not in design:
+            raise c.error(f"design.{k}", "missing")
+    c.string(design["name"], "design.name")
+    for k in ("target", "lo", "hi", "rtol", "bandwidth"):
+        if k in design:
+            design[k] = c.number(design[k], f"design.{k}")
+    return design
+
+
 def load_risk_file(path: str | Path) -> RiskSpec:
-    """Parse and check a risk file (without running it)."""
+    """Parse and check a risk file (without running it): read by the one strict reader
+    of input files (:mod:`tetherjax._files.reader`), every mistake a one-line
+    :class:`RiskFileError` naming the file and the key."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise RiskFileError(f"{path}: no such file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RiskFileError(f"{path}: not valid TOML: {exc}") from None
-    _keys(path, data, "(top level)", TOP_KEYS)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise _err(path, "name", f"{name!r} must be letters, digits, '.', '_' or '-'")
-    samples = data.get("samples", 10**6)
-    if isinstance(samples, float) and samples.is_integer():
-        samples = int(samples)
-    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-        raise _err(path, "samples", f"{samples!r} must be a positive integer")
-    seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise _err(path, "seed", f"{seed!r} must be a non-negative integer")
-    method = data.get("method", "mc")
-    if method not in ("mc", "importance"):
-        raise _err(path, "method", f"{method!r} is not 'mc' or 'importance'")
-    interval = data.get("interval", "wilson")
-    if interval not in ("wilson", "clopper-pearson"):
-        raise _err(path, "interval", f"{interval!r} is not 'wilson' or 'clopper-pearson'")
+    text, data = read_toml(path, RiskFileError, "risk files")
+    c = Checker(path, RiskFileError)
+    c.keys(data, "", TOP_KEYS)
+    name = c.string(data.get("name", path.stem), "name")
+    if not NAME_PATTERN.fullmatch(name):
+        raise c.error("name", f"{name!r} must be letters, digits, '.', '_' or '-'")
+    description = c.string(data.get("description", ""), "description")
+    samples = c.integer(data.get("samples", 10**6), "samples", 1, MAX_SAMPLES, whole_floats=True)
+    seed = c.integer(data.get("seed", 0), "seed", 0, MAX_SEED)
+    method = c.string(data.get("method", "mc"), "method", ("mc", "importance"))
+    interval = c.string(data.get("interval", "wilson"), "interval", ("wilson", "clopper-pearson"))
     if interval != "wilson" and method != "mc":
-        raise _err(path, "interval", f"{interval!r} is for method = 'mc' (importance "
-                   "sampling has the normal-approximation interval)")
-    confidence = _number(path, data.get("confidence", 0.95), "confidence")
+        raise c.error("interval", f"{interval!r} is for method = 'mc' (importance "
+                      "sampling has the normal-approximation interval)")
+    confidence = c.number(data.get("confidence", 0.95), "confidence")
     if not 0 < confidence < 1:
-        raise _err(path, "confidence", f"{confidence!r} must be in (0, 1)")
-    inputs = _table(path, data.get("inputs", {}), "inputs")
+        raise c.error("confidence", f"{confidence!r} must be in (0, 1)")
+    chunk = None
+    if "chunk_size" in data:
+        chunk = c.integer(data["chunk_size"], "chunk_size", 1, MAX_SAMPLES, whole_floats=True)
+    keep = c.integer(data.get("keep", 100_000), "keep", 0, MAX_SAMPLES, whole_floats=True)
+    corr = c.matrix(data["correlation"], "correlation") if "correlation" in data else None
+    inputs = c.table(data.get("inputs", {}), "inputs")
     if not inputs:
-        raise _err(path, "inputs", "give at least one uncertain input ([inputs.NAME] table)")
-    dists = {k: _distribution(path, k, v) for k, v in inputs.items()}
-    fixed = {k: _number(path, v, f"fixed.{k}")
-             for k, v in _table(path, data.get("fixed", {}), "fixed").items()}
+        raise c.error("inputs", "give at least one uncertain input ([inputs.NAME] table)")
+    dists = {k: _distribution(c, k, v) for k, v in inputs.items()}
+    if corr is not None and len(corr) != len(dists):
+        raise c.error("correlation", f"is {len(corr)} × {len(corr)}; need {len(dists)} × "
+                      f"{len(dists)} for the uncertain inputs in order ({', '.join(dists)})")
+    fixed = {k: c.number(v, f"fixed.{k}") for k, v in c.table(data.get("fixed", {}), "fixed").items()}
     has_sys, has_atm = "system" in data, "atmosphere" in data
     if has_sys != has_atm:
-        raise _err(path, "system" if has_atm else "atmosphere",
-                   "physical inputs need both a [system] and an [atmosphere] table")
-    system = _system(path, data["system"]) if has_sys else None
-    atmosphere = _atmosphere(path, data["atmosphere"]) if has_atm else None
-    design = None
-    if "design" in data:
-        design = _table(path, data["design"], "design")
-        _keys(path, design, "design", DESIGN_KEYS)
-        for k in ("name", "target", "lo", "hi"):
-            if k not in design:
-                raise _err(path, f"design.{k}", "missing")
-        if not isinstance(design["name"], str):
-            raise _err(path, "design.name", "must be a string")
-        for k in ("target", "lo", "hi", "rtol", "bandwidth"):
-            if k in design:
-                design[k] = _number(path, design[k], f"design.{k}")
-    curve = _curve(path, data["curve"]) if "curve" in data else None
-    chunk = data.get("chunk_size")
-    keep = data.get("keep", 100_000)
-    if not isinstance(keep, int) or keep < 0:
-        raise _err(path, "keep", f"{keep!r} must be a non-negative integer")
-    corr = data.get("correlation")
-    return RiskSpec(name=name, description=str(data.get("description", "")),
+        raise c.error("system" if has_atm else "atmosphere",
+                      "physical inputs need both a [system] and an [atmosphere] table")
+    system = _system(c, data["system"]) if has_sys else None
+    atmosphere = _atmosphere(c, data["atmosphere"]) if has_atm else None
+    design = _design(c, data["design"]) if "design" in data else None
+    curve = _curve(c, data["curve"]) if "curve" in data else None
+    return RiskSpec(name=name, description=description,
                     samples=samples, seed=seed, method=method, confidence=confidence,
                     chunk_size=chunk, keep=keep, distributions=dists, correlation=corr,
                     fixed=fixed, system=system, atmosphere=atmosphere, design=design,

@@ -26,21 +26,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import re
 import sys
 import time
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from .._files.reader import Checker, read_toml, suggestion
+from .._files.reader import kind as _kind
 from .._output.atomic import check_writable_folder as _writable_folder
 from .._output.maps import MAX_PANELS, default_axes
+from .._output.maps import _edges as _cell_edges
 from .._model.params import _RANGES, FIELDS, UNITS, _range_text
 from .engine import QUANTITIES
+from .grid import infer_spacing
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -120,27 +122,49 @@ class SweepRun:
 
 
 def read_sweep_toml(path: str | Path) -> tuple[str, dict[str, Any]]:
-    """The file's text and its parsed TOML; a file that is not UTF-8, not TOML or
-    nested too deeply becomes a SweepFileError naming the file."""
-    path = Path(path)
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SweepFileError(
-            f"{path}: not a UTF-8 text file (byte {exc.start}: {raw[exc.start:exc.start + 1]!r}); "
-            "sweep files are TOML, which is UTF-8"
-        ) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepFileError(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise SweepFileError(
-            f"{path}: values nested too deeply to read (arrays or inline tables inside "
-            "each other hundreds of levels deep); no sweep file needs that"
-        ) from None
+    """The file's text and its parsed TOML, read by the one strict reader
+    (:func:`tetherjax._files.reader.read_toml`: at most 1 MiB, UTF-8, TOML, not nested
+    too deeply), every failure a SweepFileError naming the file."""
+    return read_toml(path, SweepFileError, "sweep files")
+
+
+def _read(path: Path) -> tuple[str, dict[str, Any]]:
+    """Read a sweep file and refuse a grid too large from its axes' sizes alone."""
+    text, data = read_sweep_toml(path)
+    check_grid_size(path, data)
     return text, data
+
+
+def check_grid_size(path: str | Path, data: Mapping[str, Any]) -> None:
+    """Refuse an axis of more than :data:`MAX_AXIS_SIZE` values or a grid of more than
+    :data:`MAX_GRID_POINTS` points from the axis tables' ``num`` and ``values`` alone,
+    before any axis is built (three axes of 10^8 values would take 2.4 GB to build
+    only to be refused).  Tables this cannot size are left to the parser's messages."""
+    c = Checker(path, SweepFileError)
+    axes = data.get("axes")
+    if not isinstance(axes, Mapping):
+        return
+    sizes = {}
+    for name, table in axes.items():
+        if not isinstance(table, Mapping):
+            continue
+        num = table.get("num")
+        if isinstance(table.get("values"), list):
+            sizes[name] = len(table["values"])
+        elif isinstance(num, int) and not isinstance(num, bool) and num >= 1:
+            if num > MAX_AXIS_SIZE:
+                raise c.error(
+                    f"axes.{name}.num", f"{num:,} values: an axis holds at most "
+                    f"{MAX_AXIS_SIZE:,} values (the grid is their product; at most "
+                    f"{MAX_GRID_POINTS:,} points)")
+            sizes[name] = num
+    n_points = math.prod(sizes.values())
+    if n_points > MAX_GRID_POINTS:
+        shape = " × ".join(f"{k} {v:,}" for k, v in sizes.items())
+        raise c.error(
+            "axes", f"the grid has {n_points:,} points ({shape}), more than the "
+            f"{MAX_GRID_POINTS:,} a sweep can hold (block indices and markers of a store); "
+            "split the sweep")
 
 
 def is_system_sweep(data: Mapping[str, Any]) -> bool:
@@ -152,8 +176,8 @@ class SweepKind(NamedTuple):
     """Another kind of sweep file, marked by a top-level key (``model``: a user's
     :class:`tetherjax.Model`, registered by :mod:`tetherjax._sweep.model_file`)."""
 
-    parse: Any  # (path, data, text) -> SweepSpec
-    run: Any  # (path, data, text, out_dir, quiet, chunk_size, store, devices) -> SweepRun
+    parse: Any  # (path, data, text, allow_import) -> SweepSpec
+    run: Any  # (path, data, text, out_dir, quiet, chunk_size, store, devices, allow_import) -> SweepRun
 
 
 SWEEP_KINDS: dict[str, SweepKind] = {}
@@ -169,71 +193,37 @@ def _sweep_kind(data: Mapping[str, Any]) -> SweepKind | None:
     return next((kind for key, kind in SWEEP_KINDS.items() if key in data), None)
 
 
-def load_sweep_file(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep file (see the module docstring)."""
+def load_sweep_file(path: str | Path, *, allow_import: bool = False) -> SweepSpec:
+    """Read and validate a sweep file (see the module docstring).
+
+    ``allow_import``: a file's ``model = "package.module:attribute"`` may import that
+    module.  By default (False) a file may only name a registered model (the
+    ``tetherjax.models`` entry points, the shipped models included), so that reading
+    a file from someone else runs no code of theirs; see "Files from others" in the
+    schema."""
     path = Path(path)
-    text, data = read_sweep_toml(path)
+    text, data = _read(path)
     kind = _sweep_kind(data)
     if kind is not None:  # e.g. a user's tetherjax.Model (tetherjax._sweep.model_file)
-        return kind.parse(path, data, text)
+        return kind.parse(path, data, text, allow_import)
     return parse_sweep(data, path, text)
 
 
 # --------------------------------------------------------------------------- checks
 
 
-class _Checker:
-    """Error messages of one file: ``FILE: key: problem``."""
+class _Checker(Checker):
+    """Error messages of one sweep file, ``FILE: key: problem`` (the shared strict
+    checks), and the Note's parameter names."""
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def error(self, key: str, message: str) -> SweepFileError:
-        return SweepFileError(f"{self.path}: {key}: {message}")
-
-    def table(self, value: Any, key: str) -> dict[str, Any]:
-        if not isinstance(value, dict):
-            raise self.error(key, f"must be a table ([{key}]), got {_kind(value)}")
-        return value
-
-    def keys(self, table: Mapping[str, Any], key: str, allowed: tuple[str, ...]) -> None:
-        for k in table:
-            if k not in allowed:
-                where = f"{key}.{k}" if key else k
-                raise self.error(where, f"unknown key; allowed keys are {', '.join(allowed)}")
-
-    def number(self, value: Any, key: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"must be a number, got {_kind(value)}")
-        if not math.isfinite(value):
-            raise self.error(key, f"must be finite, got {value!r}")
-        return float(value)
-
-    def string(self, value: Any, key: str, allowed: tuple[str, ...] | None = None) -> str:
-        if not isinstance(value, str):
-            hint = f"one of {', '.join(repr(a) for a in allowed)}" if allowed else "a string"
-            raise self.error(key, f"must be {hint}, got {_kind(value)}")
-        if allowed is not None and value not in allowed:
-            choices = ", ".join(repr(a) for a in allowed)
-            raise self.error(key, f"must be one of {choices}, got {value!r}")
-        return value
+        super().__init__(path, SweepFileError)
 
     def field(self, name: str, key: str) -> None:
         if name not in FIELDS:
             fields = ", ".join(FIELDS)
-            raise self.error(key, f"{name!r} is not a parameter; parameters are {fields}")
-
-
-def _kind(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"a boolean ({str(value).lower()})"
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, str):
-        return f"a string ({value!r})"
-    return f"{type(value).__name__} {value!r}"
+            raise self.error(key, f"{name!r} is not a parameter{suggestion(name, FIELDS)}; "
+                                  f"parameters are {fields}")
 
 
 def _parse_axis(c: _Checker, name: str, table: Any) -> tuple[np.ndarray, str]:
@@ -404,6 +394,25 @@ def _parse_plot(
     return PlotSpec(x=x, y=y, quantity=quantity, slice=slices, panels=panels)
 
 
+def check_plottable(c: _Checker, plot: PlotSpec, axes: Mapping[str, np.ndarray],
+                    spacing: Mapping[str, str]) -> None:
+    """Refuse, before anything is computed, a plot axis whose map cells (as
+    :func:`tetherjax.plot_map` draws them: midpoints between values, geometric on a
+    log axis) overflow float64, which matplotlib cannot draw (EA/m up to 1e308)."""
+    for name in (plot.x, plot.y):
+        if name is None:
+            continue
+        values = np.asarray(axes[name], dtype=np.float64)
+        log = (spacing.get(name) or infer_spacing(values)) == "log"
+        with np.errstate(over="ignore", invalid="ignore"):
+            edges = _cell_edges(values, log)
+        if not np.all(np.isfinite(edges)):
+            raise c.error(
+                f"axes.{name}", f"the map cannot be drawn: the cells around its values "
+                f"({values.min():.6g} to {values.max():.6g}) reach beyond the largest "
+                "float64 number (1.8e308); narrow the axis, or plot another ([plot] x, y)")
+
+
 def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> SweepSpec:
     """Validate parsed TOML ``data`` of a sweep file (``path`` for messages)."""
     path = Path(path)
@@ -449,6 +458,7 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
     quantities = _parse_quantities(c, data["quantities"]) if "quantities" in data else None
     computed = tuple(q for q in QUANTITIES if quantities is None or q in quantities or q == "valid")
     plot = _parse_plot(c, data.get("plot"), tuple(axes), computed)
+    check_plottable(c, plot, axes, spacing)
     return SweepSpec(
         name=name,
         path=path,
@@ -567,9 +577,11 @@ def run_sweep_file(
     chunk_size: int | None = None,
     store: str | Path | None = None,
     devices: int | None = None,
+    allow_import: bool = False,
 ) -> SweepRun:
     """Run a sweep file: compute the sweep, write ``OUT_DIR/NAME.nc`` and
-    ``OUT_DIR/NAME.png``.
+    ``OUT_DIR/NAME.png``.  ``allow_import``: as for :func:`load_sweep_file` (a model
+    named in the file that is not registered is refused unless True).
 
     With ``store=PATH.zarr`` the results go block by block to that Zarr store
     instead of NetCDF (see :func:`tetherjax.sweep`; a killed run started again
@@ -584,10 +596,11 @@ def run_sweep_file(
 
     path = Path(path)
     out_dir = Path(out_dir)
-    text, data = read_sweep_toml(path)
+    text, data = _read(path)
     kind = _sweep_kind(data)
     if kind is not None:  # e.g. a user's tetherjax.Model: tetherjax._sweep.model_file
-        return kind.run(path, data, text, out_dir, quiet, chunk_size, store, devices)
+        return kind.run(path, data, text, out_dir, quiet, chunk_size, store, devices,
+                        allow_import)
     spec = parse_sweep(data, path, text)
     replaced = check_destinations_and_memory(spec, out_dir, store, chunk_size, devices)
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}

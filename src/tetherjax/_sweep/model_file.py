@@ -1,10 +1,23 @@
-"""Sweep files of a user's model: ``model = "package.module:attribute"`` at the top of
-a sweep file names a :class:`~tetherjax.Model`; its parameters are then the axes and
-fixed values (same schema and errors as the Note's files, :mod:`tetherjax._sweep.file`)."""
+"""Sweep files of a user's model: ``model = "NAME"`` or ``"package.module:attribute"`` at
+the top of a sweep file names a :class:`~tetherjax.Model`; its parameters are then the
+axes and fixed values (same schema and errors as the Note's files,
+:mod:`tetherjax._sweep.file`).
+
+Trust: naming a model in a file must not run code nobody chose to run.  A file may
+name a *registered* model, an entry point of the ``tetherjax.models`` group that an
+installed package declares (tetherjax declares its shipped models ``note``,
+``note_newton`` and ``reel``): by its name (``model = "reel"``) or by the entry point's
+value (``model = "tetherjax.models:reel"``).  Any other ``package.module:attribute`` is
+refused before anything is imported unless the caller allows imports
+(``--allow-import``, ``allow_import=True``).  ``--model`` on the command line is the
+user's own choice and always imports.
+"""
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -17,24 +30,62 @@ from .file import (
     _Checker,
     _parse_axis,
     _parse_plot,
+    check_plottable,
     register_sweep_kind,
     write_netcdf,
 )
 
 MODEL_TOP_KEYS = ("name", "description", "model", "quantities", "fixed", "axes", "plot")
 
+ENTRY_POINT_GROUP = "tetherjax.models"
+"""The entry-point group of registered models (``[project.entry-points."tetherjax.models"]``)."""
 
-def resolve_model(spec: str):
-    """The :class:`~tetherjax.Model` named ``"package.module:attribute"``."""
+SHIPPED_MODELS = {
+    "note": "tetherjax.models:note",
+    "note_newton": "tetherjax.models:note_newton",
+    "reel": "tetherjax.models:reel",
+}
+"""tetherjax's own entry points (as pyproject.toml declares them), known here too so
+that a source checkout that was not reinstalled has them."""
+
+_SPEC = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
+
+
+def registered_models() -> dict[str, str]:
+    """``{name: "package.module:attribute"}`` of every registered model: the
+    ``tetherjax.models`` entry points of the installed packages and the shipped models."""
+    found = {ep.name: ep.value for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return SHIPPED_MODELS | found
+
+
+def resolve_model(spec: str, *, allow_import: bool = True):
+    """The :class:`~tetherjax.Model` named ``spec``: a registered model's name or
+    ``"package.module:attribute"``.  With ``allow_import`` False, a
+    ``package.module:attribute`` that is not a registered model's value is refused
+    before anything is imported.  Every failure is a ValueError of one line."""
     from .._model.model import Model
 
-    module_name, sep, attr = spec.partition(":")
-    if not sep or not module_name or not attr:
-        raise ValueError(f"model {spec!r} must be 'package.module:attribute'")
+    registry = registered_models()
+    target = registry.get(spec, spec)
+    if not _SPEC.fullmatch(target):
+        names = ", ".join(sorted(registry))
+        raise ValueError(
+            f"{spec!r} is neither a registered model ({names}) nor 'package.module:attribute' "
+            "(an absolute module path: no leading '.', identifiers separated by '.')")
+    if not allow_import and target not in registry.values():
+        raise ValueError(
+            f"{spec!r} is not a registered model ({', '.join(sorted(registry))}; packages "
+            f"register theirs as {ENTRY_POINT_GROUP!r} entry points): a file may name only "
+            "those, so that reading it runs no one else's code; if you trust this file and "
+            f"its module, allow the import (--allow-import, allow_import=True)")
+    module_name, _, attr = target.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         raise ValueError(f"model {spec!r}: cannot import {module_name!r} ({exc})") from None
+    except Exception as exc:  # the module itself failed: one line, not its traceback
+        raise ValueError(f"model {spec!r}: importing {module_name!r} failed: "
+                         f"{type(exc).__name__}: {exc}") from None
     try:
         model = getattr(module, attr)
     except AttributeError:
@@ -64,21 +115,24 @@ class _ModelChecker(_Checker):
                 raise self.error(key, f"{float(v)!r} {unit} is outside the allowed range {_range_text(rng)} {unit}")
 
 
-def parse_model_sweep(path: Path, data: dict[str, Any], text: str = ""):
-    """Validate a model sweep file: ``(model, SweepSpec)``."""
+def parse_model_sweep(path: Path, data: dict[str, Any], text: str = "", allow_import: bool = False):
+    """Validate a model sweep file: ``(model, SweepSpec)``; ``allow_import`` as for
+    :func:`resolve_model` (the file's other keys are checked before the model is
+    imported where they can be checked without it)."""
     from .file import SweepSpec
     from .model_sweep import MODEL_QUANTITIES
 
     c = _Checker(path)
     c.keys(data, "", MODEL_TOP_KEYS)
-    try:
-        model = resolve_model(c.string(data["model"], "model"))
-    except ValueError as exc:
-        raise c.error("model", str(exc)) from None
-    c = _ModelChecker(path, model)
     name = c.string(data.get("name", path.stem), "name")
     if not NAME_PATTERN.fullmatch(name):
         raise c.error("name", f"{name!r} must be a file name (letters, digits, '.', '_', '-')")
+    description = c.string(data.get("description", ""), "description")
+    try:
+        model = resolve_model(c.string(data["model"], "model"), allow_import=allow_import)
+    except ValueError as exc:
+        raise c.error("model", str(exc)) from None
+    c = _ModelChecker(path, model)
     axes_table = c.table(data.get("axes", {}), "axes")
     if not axes_table:
         raise c.error("axes", f"give at least one [axes.NAME] table (NAME one of {', '.join(model.names)})")
@@ -99,19 +153,20 @@ def parse_model_sweep(path: Path, data: dict[str, Any], text: str = ""):
         quantities = tuple(c.string(q, f"quantities[{i}]", tuple(MODEL_QUANTITIES)) for i, q in enumerate(raw))
     computed = tuple(q for q in MODEL_QUANTITIES if quantities is None or q in quantities or q == "valid")
     plot = _parse_plot(c, data.get("plot"), tuple(axes), computed)
-    description = c.string(data.get("description", ""), "description")
+    check_plottable(c, plot, axes, spacing)
     spec = SweepSpec(name=name, path=Path(path), text=text, description=description, fixed=fixed,
                      axes=axes, spacing=spacing, quantities=quantities, plot=plot)  # fmt: skip
     return model, spec
 
 
 def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
-                         quiet: bool, chunk_size: int | None) -> SweepRun:  # fmt: skip
+                         quiet: bool, chunk_size: int | None,
+                         allow_import: bool = False) -> SweepRun:  # fmt: skip
     """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``."""
     from .._output.maps import plot_map
     from .model_sweep import model_sweep
 
-    model, spec = parse_model_sweep(path, data, text)
+    model, spec = parse_model_sweep(path, data, text, allow_import)
     name, axes, fixed, spacing, quantities, plot = (
         spec.name, spec.axes, spec.fixed, spec.spacing, spec.quantities, spec.plot)
     attrs = {"sweep_name": name, "sweep_file": str(path), "sweep_file_contents": text,
@@ -133,11 +188,13 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
 
 
 def _run(path: Path, data: dict[str, Any], text: str, out_dir: Path, quiet: bool,
-         chunk_size: Any, store: Any, devices: Any) -> SweepRun:
+         chunk_size: Any, store: Any, devices: Any, allow_import: bool) -> SweepRun:
     if store is not None or devices is not None:
         raise SweepFileError(f"{path}: --store and --devices are not supported for model sweeps yet")
-    return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size)
+    return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size, allow_import)
 
 
 register_sweep_kind("model", SweepKind(
-    parse=lambda path, data, text: parse_model_sweep(Path(path), data, text)[1], run=_run))
+    parse=lambda path, data, text, allow_import: parse_model_sweep(
+        Path(path), data, text, allow_import)[1],
+    run=_run))

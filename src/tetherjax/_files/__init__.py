@@ -1,0 +1,1 @@
+"""Input files read by the shell (sweep files, risk files): one strict reader."""
