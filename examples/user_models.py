@@ -1,6 +1,6 @@
 """A user's own model for tetherjax's generic engine: the Lorenz system.
 
-    PYTHONPATH=examples tetherjax sweep examples/lorenz.toml
+    PYTHONPATH=examples tetherjax sweep examples/lorenz.toml --allow-import
     PYTHONPATH=examples tetherjax model-boundary --model user_models:lorenz --solve-for r --lo 2 --hi 100
 """
 

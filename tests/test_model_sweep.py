@@ -31,7 +31,8 @@ def test_note_model_sweep_hoisted_lambda_matches_fast_path_and_pointwise():
 
 def test_model_sweep_file_and_cli(tmp_path, monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(ROOT / "examples"))
-    assert main(["sweep", str(ROOT / "examples" / "lorenz.toml"), "-o", str(tmp_path)]) == 0
+    assert main(["sweep", str(ROOT / "examples" / "lorenz.toml"), "-o", str(tmp_path),
+                 "--allow-import"]) == 0  # a module that is not a registered model
     import xarray as xr
 
     ds = xr.open_dataset(tmp_path / "lorenz.nc")

@@ -64,7 +64,7 @@ def test_risk_file_writes_outputs_and_prints(tmp_path, capsys):
     (("seed = 3", "seeds = 3"), "unknown key"),
     (("rho_cds_m = 2e-9", "rho_cds_m = -2e-9"), "rho_cds_m = -2e-09"),
     (("median = 1.5e-5", "median = 1.5e-5\nmu = 1.0"), "give mu and sigma, or median and gsd"),
-    (("seed = 3", 'seed = 3\ninterval = "exact"'), "interval: 'exact' is not"),
+    (("seed = 3", 'seed = 3\ninterval = "exact"'), "interval: must be one of 'wilson', 'clopper-pearson', got 'exact'"),
     (("seed = 3", 'seed = 3\nmethod = "importance"\ninterval = "clopper-pearson"'),
      "is for method = 'mc'"),
 ])

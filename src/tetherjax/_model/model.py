@@ -36,6 +36,17 @@ from .parameters import (  # noqa: F401  (re-exported)
 )
 
 
+def _is_real_array(value: Any) -> bool:
+    """An array (NumPy, JAX, a tracer, a list of numbers) of integers or floats."""
+    dtype = getattr(value, "dtype", None)
+    if dtype is None:
+        try:
+            dtype = np.asarray(value).dtype
+        except (TypeError, ValueError):
+            return False
+    return np.dtype(dtype).kind in "fiu"
+
+
 class Model:
     """A dynamical system dx/dt = f(t, x, p) for the generic stability engine.
 
@@ -132,6 +143,12 @@ class Model:
                 f"unknown parameter(s) {sorted(unknown)} of model {self.name!r}; "
                 f"parameters are {', '.join(self.names)}"
             )
+        for name, value in values.items():
+            if not (_is_python_number(value) or _is_real_array(value)):
+                raise ParameterError(
+                    f"{name} = {value!r} is not a real number or an array of real numbers "
+                    f"(model {self.name!r})"
+                )
         merged = {**self.defaults, **values}
         if all(_is_python_number(v) for v in merged.values()):
             self.check_scalar(merged)

@@ -94,7 +94,7 @@ def _distribution(c: Checker, name: str, table: Any):
         if kind == "samples":
             values = t.get("values")
             if not isinstance(values, list) or not values:
-                raise c.error(f"{key}.values", "must be a non-empty array of numbers")
+                raise c.error(f"{key}.values", "must be a non-empty array of numbers (at least one sample)")
             return DISTRIBUTIONS[kind]([c.number(v, f"{key}.values[{i}]")
                                         for i, v in enumerate(values)])
         args = {k: c.number(v, f"{key}.{k}") for k, v in t.items()}
