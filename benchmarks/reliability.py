@@ -16,6 +16,9 @@ Trials:
   disk     a real 1-MiB tmpfs (needs root; skipped otherwise): NetCDF output and a
            store that do not fit; one line + exit 2, nothing at the final name; the
            store resumes to identical once the disk is grown
+  files    hostile sweep and risk files (nested, endless, huge grids, unplottable
+           axes, modules that run code): exit 2, one line, nothing written
+           (`--only files` runs these alone, in a few minutes)
 Every comparison is of every file of the store, byte for byte (the lock file is
 never left behind either).
 """
@@ -211,6 +214,75 @@ class Campaign:
             mnt.rmdir()
 
 
+HOSTILE_CODE = (
+    "import atexit, resource, sys\n"
+    "rss = sys.argv.pop(1)\n"
+    "atexit.register(lambda: open(rss, 'w').write("
+    "str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)))\n"
+    "from tetherjax._cli.main import main; sys.exit(main())\n"
+)
+RISK_BASE = '[inputs.lam]\ndistribution = "uniform"\nlow = 1e-5\nhigh = 2e-5\n'
+SWEEP_BASE = 'name = "h"\nquantities = ["stable"]\n[axes.lam]\nstart = 1e-5\nstop = 1e-4\nnum = 4\n'
+
+
+def hostile_files(work: Path) -> list[bool]:
+    """Issue 27 items 8-10 and 14: sweep and risk files written to hurt (nested 5,000
+    levels, endless, 2 MiB, not UTF-8, 10^24 points, an unplottable axis, a relative
+    or an unregistered module that would run code on import, out-of-range integers).
+    Each must be refused with exit status 2 and one line naming the file, no
+    traceback, nothing written, no code of the file's run, and a small peak memory
+    (the child's maxrss)."""
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "evil_mod.py").write_text(
+        "import pathlib\npathlib.Path(__file__).with_name('RAN').write_text('ran')\nx = 1\n")
+    grid = "".join(f"[axes.{n}]\nstart = {a}\nstop = {b}\nnum = 100000000\n"
+                   for n, a, b in (("lam", 1e-6, 1e-3), ("ea_m", 1.0, 100.0), ("rho_cds_m", 1e-9, 2e-9)))
+    nested = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+    attacks: list[tuple[str, str, str | bytes]] = [
+        ("sweep", "nested arrays, 5,000 levels", nested + SWEEP_BASE),
+        ("risk", "nested arrays, 5,000 levels", nested + RISK_BASE),
+        ("sweep", "/dev/zero", "/dev/zero"),
+        ("risk", "/dev/zero", "/dev/zero"),
+        ("sweep", "2 MiB of comments", SWEEP_BASE + "#" * (2 << 20) + "\n"),
+        ("risk", "not UTF-8", b"description = '\xff'\n" + RISK_BASE.encode()),
+        ("sweep", "3 axes of 10^8 values", 'name = "h"\n' + grid),
+        ("sweep", "EA/m up to 1e308 (unplottable)", SWEEP_BASE + "[axes.ea_m]\nvalues = [1e307, 1e308]\n"),
+        ("sweep", "relative module .x:y", 'model = ".x:y"\n[axes.a]\nvalues = [1.0]\n'),
+        ("sweep", "unregistered module (code on import)", 'model = "evil_mod:x"\n[axes.a]\nvalues = [1.0]\n'),
+        ("risk", "seed = 2^63", "seed = 9223372036854775808\n" + RISK_BASE),
+        ("risk", "chunk_size = 2.5", "chunk_size = 2.5\n" + RISK_BASE),
+        ("risk", 'chunk_size = "abc"', 'chunk_size = "abc"\n' + RISK_BASE),
+        ("risk", "keep = true", "keep = true\n" + RISK_BASE),
+        ("risk", "description = {a = 1}", "description = {a = 1}\n" + RISK_BASE),
+    ]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=os.pathsep.join(
+        [p for p in (os.environ.get("PYTHONPATH"), str(work)) if p]))
+    oks = []
+    print(f"\n{'file':6s} {'attack':38s} exit lines  peak MiB  s     verdict")
+    for i, (command, what, content) in enumerate(attacks):
+        if content == "/dev/zero":
+            path = Path("/dev/zero")
+        else:
+            path = work / f"hostile-{i}.toml"
+            path.write_bytes(content if isinstance(content, bytes) else content.encode())
+        out, rss = work / f"out-{i}", work / f"rss-{i}"
+        start = time.monotonic()
+        p = subprocess.run([sys.executable, "-c", HOSTILE_CODE, str(rss), command, str(path),
+                            "-o", str(out)], env=env, capture_output=True, text=True, timeout=600)
+        seconds = time.monotonic() - start
+        lines = [x for x in p.stderr.splitlines() if x.strip()]
+        peak = int(rss.read_text()) / 1024 if rss.exists() else float("nan")
+        ok = (p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr
+              and str(path) in lines[0] and not out.exists() and not (work / "RAN").exists()
+              and peak < 1024)
+        oks.append(ok)
+        print(f"{command:6s} {what:38s} {p.returncode:4d} {len(lines):5d} {peak:9.0f} {seconds:5.1f}  "
+              f"{'clear refusal' if ok else 'FAILED: ' + p.stderr[-300:]!r}", flush=True)
+    print(f"hostile files: {len(oks)} attacks, {sum(oks)} clear refusals (exit 2, one line naming "
+          "the file, nothing written, no code run, peak memory < 1 GiB)")
+    return oks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=12)
@@ -218,10 +290,15 @@ def main() -> None:
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--only", default="kill,term,writers,damage,disk",
+    ap.add_argument("--only", default="kill,term,writers,damage,disk,files",
                     help="comma-separated kinds of trial to run")
     args = ap.parse_args()
     only = set(args.only.split(","))
+    if "files" in only:
+        with tempfile.TemporaryDirectory(prefix="tj-files-") as work:
+            hostile_files(Path(work))
+        if only == {"files"}:
+            return
     for kind in ("kills", "terms", "writers", "damage"):
         if kind.rstrip("s") not in only and kind not in only:
             setattr(args, kind, 0)
