@@ -209,3 +209,10 @@ def test_sigterm_while_the_cli_starts_ends_in_one_line(tmp_path):
                          env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 143, (run.returncode, run.stderr)
     assert run.stderr == "tetherjax verify: terminated (SIGTERM)\n"
+
+
+def test_a_misspelled_command_gets_a_suggestion(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["swep", "f.toml"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1 and "(did you mean 'sweep'?)" in err

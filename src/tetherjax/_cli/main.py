@@ -65,7 +65,13 @@ class _Parser(argparse.ArgumentParser):
         return f" ({'; '.join(hints)})" if hints else ""
 
     def error(self, message: str):
-        """One line, exit status 2 (argparse prints the usage too)."""
+        """One line, exit status 2 (argparse's own adds the usage); a misspelled
+        command or choice gets the nearest valid one."""
+        wrong = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)$", message)
+        if wrong:
+            from .._files.reader import suggestion
+
+            message += suggestion(wrong.group(1), re.findall(r"'([^']*)'", wrong.group(2)))
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -147,10 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``, as the console
     script does); returns the exit status.
 
-    SIGTERM is handled from the first statement on (building the parser imports the
-    commands; a SIGTERM there, or while JAX starts, ends with one line and status
-    143 like one during the command), and the arguments are parsed before anything
-    else is imported or started."""
+    SIGTERM is handled from the first statement on: one arriving while the parser is
+    built (which imports the commands), the compilation cache is set up or JAX's
+    backend starts ends with one line and status 143, like one during the command.
+    The arguments are parsed before the cache or any backend is touched.  (Python
+    imports the package, and with it JAX, before ``main`` can run: a SIGTERM in that
+    first second or two still has its default effect, and nothing was written.)"""
     previous = _handle_sigterm()
     command = next((a for a in (sys.argv[1:] if argv is None else argv)
                     if not a.startswith("-")), "")
