@@ -23,7 +23,6 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import json
-
     from pathlib import Path
 
     from .._sweep.store import verify_store
