@@ -1,5 +1,7 @@
+"""``python -m tetherjax``: the console script's launcher (``tetherjax_cli``)."""
+
 import sys
 
-from ._cli.main import main
+from tetherjax_cli import main
 
 sys.exit(main())

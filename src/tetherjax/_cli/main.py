@@ -116,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="In-plane stability of a tethered subsatellite (Onoda & Watanabe).",
     )
     parser.add_argument("--version", action="version", version=f"tetherjax {__version__}")
+    parser.add_argument("--verbose", action="store_true",
+                        help="show XLA's own log lines (compiler warnings; hidden by default), "
+                             "anywhere on the command line")
     sub = parser.add_subparsers(
         dest="command", required=True, metavar="COMMAND", parser_class=_Parser
     )
