@@ -44,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("-o", "--output", default="results", metavar="DIR", help="output folder")
     parser.add_argument("--point", action="store_true", help="one point, the parameters of the flags")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
     add_param_args(parser, skip=("lam",))
     parser.set_defaults(func=run)
 
@@ -52,8 +53,11 @@ def _point(args) -> int:
     from .._criticality.map import on_lambda_boundary
     from .main import params_from_args
 
+    from .._output.progress import Progress
+
     p = params_from_args(args, lam=1e-5)
-    c = on_lambda_boundary(p)
+    with Progress("criticality", quiet=args.quiet or args.json).stage("l1 on λ* (compiling first)"):
+        c = on_lambda_boundary(p)
     if int(c.flag) != 0:
         raise CLIError(f"no Hopf point on λ* at these parameters (flag {int(c.flag)})")
     lam = float(c.value)
@@ -85,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     if args.point:
         return _point(args)
     from .._output.atomic import atomic_output, check_writable_folder
+    from .._output.progress import Progress
 
     out = Path(args.output)
     check_writable_folder(out, "-o/--output")  # before the map is computed
@@ -96,15 +101,19 @@ def run(args: argparse.Namespace) -> int:
 
     p = Params(lam=jnp.float64(1e-5), ea_m=jnp.float64(20.0), rho_cds_m=jnp.float64(2e-9),
                **{k: jnp.float64(v) for k, v in fixed.items()})
-    m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
+    progress = Progress("criticality", quiet=args.quiet or args.json)
+    with progress.stage(f"l1 on λ* at {xv.size * yv.size:,} points and the Bautin points "
+                        "(compiling first)"):
+        m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
     ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
-    with atomic_output(out / "criticality.nc") as tmp:
-        ds.to_netcdf(tmp)
-    note = (PAPER["rho_cds_m"], PAPER["ea_m"])
-    inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
-    mark = (*note, "the Note's example (subcritical)") if inside else None
-    with atomic_output(out / "criticality.png") as tmp:
-        plot_criticality(ds, "rho_cds_m", "ea_m", tmp, mark=mark)
+    with progress.stage(f"writing {out / 'criticality.nc'} and the map"):
+        with atomic_output(out / "criticality.nc") as tmp:
+            ds.to_netcdf(tmp)
+        note = (PAPER["rho_cds_m"], PAPER["ea_m"])
+        inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
+        mark = (*note, "the Note's example (subcritical)") if inside else None
+        with atomic_output(out / "criticality.png") as tmp:
+            plot_criticality(ds, "rho_cds_m", "ea_m", tmp, mark=mark)
     l1 = ds["l1"].values
     ok = np.isfinite(l1)
     summary = {

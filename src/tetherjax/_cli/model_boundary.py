@@ -34,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--samples", type=int, default=33, metavar="N",
                         help="grid points on which crossings are counted (default 33)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
     parser.set_defaults(func=run)
 
 
@@ -41,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     from .._boundary.search import BoundaryFlag
+    from .._output.progress import Progress
     from .._sweep.model_file import resolve_model
 
     try:
@@ -63,13 +65,16 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise CLIError(f"bad bracket for {name}: need finite --lo < --hi, got {lo!r}, {hi!r}")
     p = model.params(**{**values, name: lo})  # scalar check (ParameterError -> exit 2)
-    result = jax.device_get(model.find_boundary(p, name, lo, hi, samples=args.samples))
+    progress = Progress(f"model-boundary {model.name}", quiet=args.quiet or args.json)
+    with progress.stage(f"solving for {name} in [{lo:g}, {hi:g}] (compiling first)"):
+        result = jax.device_get(model.find_boundary(p, name, lo, hi, samples=args.samples))
     flag = BoundaryFlag(int(result.flag))
     if flag != BoundaryFlag.OK:
         raise CLIError(f"no usable boundary for {name} in [{lo:g}, {hi:g}] {model.units[name]}: "
                        f"{flag.name.lower().replace('_', ' ')} ({int(result.crossings)} crossings seen)")  # fmt: skip
     value = float(result.value)
-    grad = jax.grad(lambda q: model.find_boundary(q, name, lo, hi, samples=args.samples).value)(p)
+    with progress.stage(f"the gradient of {name}* (implicit function theorem; compiling first)"):
+        grad = jax.grad(lambda q: model.find_boundary(q, name, lo, hi, samples=args.samples).value)(p)
     gradient = {n: float(grad[n]) for n in model.names if n != name}
     others = {n: float(p[n]) for n in model.names if n != name}
     side = "below" if bool(result.stable_below) else "above"

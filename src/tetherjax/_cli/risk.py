@@ -34,6 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--samples", type=int, default=None, metavar="N",
                         help="override the file's sample count")
     parser.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress on the terminal (the summary is still printed)")
     parser.set_defaults(func=run)
 
 
@@ -51,6 +53,6 @@ def run(args: argparse.Namespace) -> int:
     if args.samples is not None and args.samples < 1:
         raise ValueError(f"--samples = {args.samples} must be a positive integer")
     result = run_risk_file(args.file, args.output, samples=args.samples,
-                           plots=not args.no_plots)
+                           plots=not args.no_plots, quiet=args.quiet)
     print(summary(result))
     return 0

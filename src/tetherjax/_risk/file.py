@@ -269,11 +269,16 @@ class RiskRun:
 
 
 def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
-                  samples: int | None = None, plots: bool = True) -> RiskRun:
+                  samples: int | None = None, plots: bool = True,
+                  quiet: bool = False) -> RiskRun:
     """Run a risk file: P(unstable) with its interval and margin histogram, the
     design search and the P-against-design-input curve where asked; writes
-    ``OUT/NAME.nc`` and PNGs ``OUT/NAME-margin.png`` (and ``OUT/NAME-design.png``)."""
+    ``OUT/NAME.nc`` and PNGs ``OUT/NAME-margin.png`` (and ``OUT/NAME-design.png``).
+    On a terminal each stage shows what it is doing and for how long, and the curve
+    a bar over its points; ``quiet=True`` shows nothing."""
     import jax
+
+    from .._output.progress import Progress
 
     from .design import search
     from .estimators import design_point, run
@@ -284,26 +289,31 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
     path = Path(path)
     n = int(samples or spec.samples)
     key = jax.random.key(spec.seed)
+    progress = Progress(f"risk {spec.name}", quiet=quiet)
     try:
         problem = make_problem(spec.distributions, spec.fixed, spec.correlation,
                                spec.system, spec.atmosphere)
         chunk = int(spec.chunk_size or DEFAULT_CHUNK)
         shift = None
         if spec.method == "importance":
-            shift, _ = design_point(problem)
-        r = run(problem, samples=n, key=key, method=spec.method,
-                confidence=spec.confidence, chunk_size=chunk, keep=spec.keep, shift=shift,
-                interval=spec.interval)
+            with progress.stage("searching the design point (HL-RF)"):
+                shift, _ = design_point(problem)
+        with progress.stage(f"classifying {n:,} samples (compiling first)"):
+            r = run(problem, samples=n, key=key, method=spec.method,
+                    confidence=spec.confidence, chunk_size=chunk, keep=spec.keep, shift=shift,
+                    interval=spec.interval)
         design = None
         curve = None
         curve_values = spec.curve
         if spec.design is not None:
             d = spec.design
-            design = search(problem, d["name"], d["target"], d["lo"], d["hi"], samples=n,
-                            key=key, confidence=spec.confidence,
-                            rtol=d.get("rtol", 1e-3), method=spec.method, shift=shift,
-                            interval=spec.interval,
-                            **({"bandwidth": d["bandwidth"]} if "bandwidth" in d else {}))
+            with progress.stage(f"searching {d['name']} for P <= {d['target']:g} "
+                                f"({n:,} samples per evaluation)"):
+                design = search(problem, d["name"], d["target"], d["lo"], d["hi"], samples=n,
+                                key=key, confidence=spec.confidence,
+                                rtol=d.get("rtol", 1e-3), method=spec.method, shift=shift,
+                                interval=spec.interval,
+                                **({"bandwidth": d["bandwidth"]} if "bandwidth" in d else {}))
             if curve_values is None:  # around the answer, inside the bracket
                 curve_values = np.geomspace(max(d["lo"], design.value / 2.0),
                                             min(d["hi"], design.value * 2.0), 11)
@@ -313,7 +323,8 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
                 raise RiskFileError(f"{path}: curve: needs a [design] table naming the input")
             rows = [run(problem.with_values({cname: float(v)}), samples=n, key=key,
                         method=spec.method, confidence=spec.confidence, chunk_size=chunk,
-                        keep=0, shift=shift, interval=spec.interval) for v in curve_values]
+                        keep=0, shift=shift, interval=spec.interval)
+                    for v in progress.bar(curve_values, f"P against {cname}", unit="pt")]
             curve = {"values": np.asarray(curve_values),
                      "probability": np.array([x.probability for x in rows]),
                      "low": np.array([x.interval[0] for x in rows]),
@@ -323,16 +334,17 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
     ds = to_dataset(spec, r, design, curve)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [write_netcdf(ds, out / f"{spec.name}.nc")]
-    if plots:
-        from .plots import plot_design_curve, plot_margin
+    with progress.stage(f"writing {out / spec.name}.nc" + (" and the figures" if plots else "")):
+        paths = [write_netcdf(ds, out / f"{spec.name}.nc")]
+        if plots:
+            from .plots import plot_design_curve, plot_margin
 
-        paths.append(out / f"{spec.name}-margin.png")
-        plot_margin(r, path=paths[-1], title=spec.name)
-        if curve is not None:
-            paths.append(out / f"{spec.name}-design.png")
-            plot_design_curve(curve, design, spec.design, path=paths[-1], title=spec.name,
-                              confidence=spec.confidence, samples=n)
+            paths.append(out / f"{spec.name}-margin.png")
+            plot_margin(r, path=paths[-1], title=spec.name)
+            if curve is not None:
+                paths.append(out / f"{spec.name}-design.png")
+                plot_design_curve(curve, design, spec.design, path=paths[-1], title=spec.name,
+                                  confidence=spec.confidence, samples=n)
     return RiskRun(spec, r, design, curve, ds, paths)
 
 

@@ -193,8 +193,8 @@ def _evaluate(
         host = kernel.fetch(result)
         return sum(_copy_out(plan, full_out, outer_out, f, *h) for f, h in zip(firsts, host))
 
-    pending = dispatch(steps[0])  # compiles (or loads) the kernel before the bar starts
     with _progress(plan.n_outer * plan.n_lam, quiet, kernel.n) as bar:
+        pending = dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
         # One step in flight while the previous one is copied out (JAX dispatches
         # asynchronously), so the host copy overlaps the next step's computation.
         for firsts in steps[1:]:

@@ -253,22 +253,13 @@ def _copy_out(
 def _progress(total: int, quiet: bool, n_devices: int, initial: int = 0):
     """The progress bar: points done (computed and, for a store, written), points/s
     and the time left, over all devices; on a terminal only (never into a log), and
-    left on screen at the end, so that a finished sweep shows what it did."""
-    import sys
-
-    from tqdm.auto import tqdm
+    left on screen at the end, so that a finished sweep shows what it did.  Until the
+    first chunk is done (it waits for XLA's compilation) the bar says "compiling"."""
+    from .._output.progress import Progress
 
     where = f" on {n_devices} devices" if n_devices > 1 else ""
-    return tqdm(
-        total=total,
-        initial=initial,
-        disable=quiet or not sys.stderr.isatty(),
-        delay=0.0,  # at once: the first chunk waits for the compilation
-        unit="pt",
-        unit_scale=True,
-        desc="sweep" + where,
-        leave=True,
-    )
+    return Progress("sweep" + where, quiet=quiet).bar(total=total, initial=initial, unit="pt",
+                                                      first="compiling")
 
 
 
