@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.point:
         return _point(args)
-    from .._output.atomic import atomic_output, check_writable_folder
+    from .._output.atomic import atomic_output, check_writable_folder, write_netcdf_atomically
 
     out = Path(args.output)
     check_writable_folder(out, "-o/--output")  # before the map is computed
@@ -98,8 +98,7 @@ def run(args: argparse.Namespace) -> int:
                **{k: jnp.float64(v) for k, v in fixed.items()})
     m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
     ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
-    with atomic_output(out / "criticality.nc") as tmp:
-        ds.to_netcdf(tmp)
+    write_netcdf_atomically(ds, out / "criticality.nc")
     note = (PAPER["rho_cds_m"], PAPER["ea_m"])
     inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
     mark = (*note, "the Note's example (subcritical)") if inside else None

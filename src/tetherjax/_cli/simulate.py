@@ -117,10 +117,9 @@ def _write_dataset(path, p, sol, dep, linear_dev, summary) -> None:
     attrs.update({k: v for k, v in summary.items()})
     attrs["model"] = "Onoda & Watanabe, Eqs. (1)-(8); tetherjax.simulate"
     ds = xr.Dataset(data, coords={"time": time}, attrs=attrs)
-    from .._output.atomic import atomic_output
+    from .._output.atomic import write_netcdf_atomically
 
-    with atomic_output(path) as tmp:
-        ds.to_netcdf(tmp)
+    write_netcdf_atomically(ds, path)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -380,10 +380,14 @@ def tabulate(
               "levels": np.array([cases[0]["f107"]]) if levels is None else levels}
     if path is not None:
         try:
+            import io
+
+            from .._output.atomic import replace_atomically
+
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{key}.{os.getpid()}.tmp.npz")
-            np.savez(tmp, **arrays)
-            os.replace(tmp, path)
+            data = io.BytesIO()
+            np.savez(data, **arrays)
+            replace_atomically(path, data.getvalue())
         except OSError:  # a read-only cache is no reason to fail
             pass
     return _table(arrays, (lo, hi), cases)

@@ -505,13 +505,10 @@ def _draw(spec: SweepSpec, ds: "xr.Dataset", path: Path) -> None:
 def write_netcdf(ds: "xr.Dataset", path: str | Path) -> Path:
     """Write ``ds`` as NetCDF-4 (netCDF4 engine, zlib level 1), readable back unchanged
     by :func:`xarray.open_dataset` (booleans and attributes included)."""
-    from .._output.atomic import atomic_output
+    from .._output.atomic import write_netcdf_atomically
 
-    path = Path(path)
     encoding = {v: {"zlib": True, "complevel": 1} for v in ds.data_vars}
-    with atomic_output(path) as tmp:  # a full disk leaves nothing at the final name
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
-    return path
+    return write_netcdf_atomically(ds, path, engine="netcdf4", encoding=encoding)
 
 
 def available_memory() -> int | None:
@@ -533,17 +530,8 @@ def check_destinations_and_memory(
     """The checks made before any computing: every destination can be written, and an
     in-memory sweep fits the memory available (else the ``--store`` hint).  Returns
     the output files that exist and will be replaced (atomically, on success)."""
-    _writable_folder(out_dir, "-o/--output")
-    outputs = [out_dir / f"{spec.name}.png"] + ([] if store is not None else [out_dir / f"{spec.name}.nc"])
-    for file in outputs:
-        if file.exists() and not file.is_file():
-            raise SweepFileError(f"-o/--output {out_dir}: {file} exists and is not a file")
-    if store is not None:
-        store = Path(store)
-        if store.exists() and not store.is_dir():
-            raise SweepFileError(f"--store {store}: exists and is not a folder (a Zarr store is one)")
-        _writable_folder(store.parent, "--store")
-    else:
+    replaced = check_destinations(spec, out_dir, store)
+    if store is None:
         from .store import dry_run
 
         plan = dry_run(spec.axes, spec.fixed, spec.quantities, chunk_size=chunk_size,
@@ -556,7 +544,38 @@ def check_destinations_and_memory(
                 f"({spec.n_points:,} points held in memory), {free / gib:,.1f} GiB is available: "
                 "write it block by block with --store PATH.zarr (see --dry-run)"
             )
-    return tuple(f for f in outputs if f.is_file())
+    return replaced
+
+
+def check_destinations(spec: SweepSpec, out_dir: Path, store: str | Path | None = None) -> tuple[Path, ...]:
+    """Refuse, before any computing, destinations that cannot be written: a folder
+    that is not one or not writable, an output that is a folder, names too long for
+    the file system (the outputs', their temporaries', the store's and its lock's).
+    Returns the outputs that exist and will be replaced; an output that is a
+    symbolic link is replaced itself, its target left untouched
+    (:mod:`tetherjax._output.atomic`)."""
+    from .._output.atomic import check_names, check_output_names
+
+    _writable_folder(out_dir, "-o/--output")
+    check_names([out_dir], "-o/--output")
+    outputs = [out_dir / f"{spec.name}.png"] + ([] if store is not None else [out_dir / f"{spec.name}.nc"])
+    for file in outputs:
+        if not file.is_symlink() and file.exists() and not file.is_file():
+            raise SweepFileError(f"-o/--output {out_dir}: {file} exists and is not a file")
+    check_output_names(outputs, f"{spec.path}: name")
+    if store is not None:
+        from .lock import lock_path
+        from .store import creation_pattern
+
+        store = Path(store)
+        if store.exists() and not store.is_dir():
+            raise SweepFileError(f"--store {store}: exists and is not a folder (a Zarr store is one)")
+        if store.is_symlink() and not store.exists():
+            raise SweepFileError(f"--store {store}: is a symbolic link to a missing "
+                                 f"{os.readlink(store)}; tetherjax refuses to write through it")
+        _writable_folder(store.parent, "--store")
+        check_names([store, lock_path(store), creation_pattern(store)], "--store")
+    return tuple(f for f in outputs if f.is_file() or f.is_symlink())
 
 
 def run_sweep_file(

@@ -214,13 +214,26 @@ def _create(
 
     zarr = _import_zarr()
     _remove_stale_creations(path)
-    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.creating-{os.getpid()}-"))
+    # mkdtemp: O_EXCL-like (mkdir fails on any existing name, a link included).
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=_creation_prefix(path)))
     try:
         _fill_new_store(zarr, tmp, axes, spacing, names_full, names_outer, blocks, attrs, plan)
         os.rename(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)  # our own, uniquely named folder
         raise
+
+
+def _creation_prefix(path: Path) -> str:
+    return f".{path.name}.creating-{os.getpid()}-"
+
+
+def creation_pattern(path: Path) -> Path:
+    """The name of the folder a new store is created in, ``X`` for its random part
+    (for the length checks made before a sweep starts)."""
+    from .._output.atomic import RANDOM_CHARACTERS
+
+    return path.with_name(_creation_prefix(path) + "X" * RANDOM_CHARACTERS)
 
 
 def _remove_stale_creations(path: Path) -> None:
@@ -366,14 +379,14 @@ def _discard(path: Path, blocks: _Blocks, index: int, full, outer) -> None:
 
 
 def _mark_done(path: Path, index: int, counts: dict) -> None:
-    """Create block ``index``'s completion marker atomically (write, then rename).
+    """Create block ``index``'s completion marker atomically (write a new temporary
+    ``.INDEX.PID.XXXXXXXX.tmp``, then rename; never through a link).
     ``counts`` holds the block's counts and ``chunks``, its chunk files' CRCs."""
-    folder = path / DONE
-    tmp = folder / f".{index}.{os.getpid()}.tmp"
+    from .._output.atomic import replace_atomically
+
     counts = dict(counts)
     chunks = counts.pop("chunks")
-    tmp.write_text(integrity.marker_text(counts, chunks), encoding="utf-8")
-    os.replace(tmp, folder / str(index))
+    replace_atomically(path / DONE / str(index), integrity.marker_text(counts, chunks).encode("utf-8"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -577,8 +590,27 @@ def sweep_to_store(
     # One writer at a time on one machine (a multi-host run splits the blocks instead).
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
-        _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
+        try:
+            _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
+        except OSError as exc:
+            raise _store_write_error(path, exc) from None
     return xr.open_zarr(str(path), consolidated=True)
+
+
+def _store_write_error(path: Path, exc: OSError) -> OSError:
+    """A failed write into the store (a full disk, say) as one line naming the store,
+    the space left and that the blocks done are kept; errors that are not writes
+    (a missing file, a refusal that already says what it is) pass unchanged."""
+    import errno
+
+    from .._output.atomic import WriteError, failure_message
+
+    if isinstance(exc, WriteError) or exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS, errno.EFBIG):
+        return exc
+    kept = ("the blocks written so far are kept: free some space and run the same command "
+            "again to resume" if path.exists() else
+            "no store was made: free some space and run the same command again")
+    return WriteError(exc.errno, failure_message(path, exc, "the store", kept))
 
 
 def _sweep_into(
