@@ -16,6 +16,15 @@ Trials:
   disk     a real 1-MiB tmpfs (needs root; skipped otherwise): NetCDF output and a
            store that do not fit; one line + exit 2, nothing at the final name; the
            store resumes to identical once the disk is grown
+  outputs  (issue 27; --outputs N trials each) lock-link: a symlink (to a file, a
+           folder, nowhere), folder, FIFO or hard link at STORE.lock; lock-spelling:
+           a second writer through a symlink to the store; output-links: links at
+           NAME.nc, NAME.png and the old temporary names; full-disk: the disk fills
+           after a random number of blocks (fault injection), then resume;
+           full-tmpfs: a real tmpfs of random size (root only); long-name: sweep and
+           store names around NAME_MAX; signal-write: SIGINT/SIGTERM during the
+           NetCDF write.  Each must be a clear refusal (exit status, one line) or a
+           correct run, with every file outside the output untouched.
 Every comparison is of every file of the store, byte for byte (the lock file is
 never left behind either).
 """
@@ -211,6 +220,272 @@ class Campaign:
             mnt.rmdir()
 
 
+# ------------------------------------------------------------ output attacks (issue 27)
+#
+# Attacks on what lies *outside* the output: links planted at the store's lock and at
+# the output and temporary names, a full disk, names too long for the file system,
+# Ctrl-C / SIGTERM during the NetCDF write.  Each trial counts as a clear refusal
+# (the expected exit status, one line on stderr naming the problem) and as nothing
+# touched outside (every victim file byte-identical, nothing left at a temporary or a
+# half-written final name).  Self-contained: they share only Campaign's paths,
+# environment and random generator.
+
+BIG_TOML = (TOML.replace('"campaign"', '"big"').replace('quantities = [', 'quantities = ["growth_rate", ')
+            .replace("num = 13\n", "num = 200\n").replace("num = 280\n", "num = 500\n")
+            .replace("num = 6\n", "num = 20\n"))
+"""A sweep of 2·10^6 points whose NetCDF write takes seconds: the SIGINT attack's target."""
+
+FULL_DISK_CODE = (
+    "import errno, os, sys, tetherjax._sweep.engine as m; m.TILE_POINTS = 64 * 64; m.MAX_LAM_TILE = 64\n"
+    "import tetherjax._sweep.store as s\n"
+    "real, left = s._mark_done, [int(os.environ['TJ_FULL_AFTER'])]\n"
+    "def full(path, index, counts):\n"
+    "    if left[0] <= 0:\n"
+    "        raise OSError(errno.ENOSPC, 'No space left on device')\n"
+    "    left[0] -= 1\n"
+    "    return real(path, index, counts)\n"
+    "s._mark_done = full\n"
+    "from tetherjax._cli.main import main; sys.exit(main())\n"
+)
+"""The CLI with a disk that fills after TJ_FULL_AFTER block markers (fault injection,
+so that the attack runs unprivileged; as root a real tmpfs is attacked too)."""
+
+
+class OutputAttacks:
+    """The output attacks, tallied as (trials, clear refusals, nothing touched outside)."""
+
+    def __init__(self, c: Campaign) -> None:
+        self.c = c
+        self.tally: dict[str, list[tuple[bool, bool]]] = {}
+        self.victims = c.work / "victims"
+        self.victims.mkdir(exist_ok=True)
+
+    def victim(self, tag: str) -> tuple[Path, bytes]:
+        data = os.urandom(64)
+        path = self.victims / f"{tag}-{self.c.rng.randrange(1 << 30)}"
+        path.write_bytes(data)
+        return path, data
+
+    def cli(self, *args: str, code: str = CODE, env=None) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-c", code, *args], env=env or self.c.env,
+                              capture_output=True, text=True, timeout=900)
+
+    def note(self, kind: str, refused: bool, untouched: bool, why: str) -> None:
+        self.tally.setdefault(kind, []).append((refused, untouched))
+        ok = refused and untouched
+        if not ok:
+            self.c.notes.append(f"{kind}: {why}")
+        print(f"  {kind:13s} trial {len(self.tally[kind]):3d}: "
+              + ("clear, untouched" if ok else f"FAILED {why}"), flush=True)
+
+    @staticmethod
+    def one_line(err: str, *words: str) -> bool:
+        lines = [x for x in err.splitlines() if x.strip()]
+        return len(lines) == 1 and "Traceback" not in err and all(w in lines[0] for w in words)
+
+    # ------------------------------------------------------------------ trials
+
+    def lock_link(self) -> None:
+        """A link, folder, FIFO or hard link planted at STORE.lock: one line, exit 2,
+        the target unchanged, no store made."""
+        c = self.c
+        store = c.fresh("lock")
+        lock = store.with_name(store.name + ".lock")
+        victim, data = self.victim("lock")
+        how = c.rng.choice(["symlink to a file", "dangling symlink", "symlink to a folder",
+                            "folder", "hard link", "fifo"])
+        if how == "symlink to a file":
+            os.symlink(victim, lock)
+        elif how == "dangling symlink":
+            os.symlink(self.victims / "missing", lock)
+        elif how == "symlink to a folder":
+            os.symlink(self.victims, lock)
+        elif how == "folder":
+            lock.mkdir()
+        elif how == "hard link":
+            os.link(victim, lock)
+        else:
+            os.mkfifo(lock)
+        before = sorted(p.name for p in self.victims.iterdir())
+        r = self.cli("sweep", str(c.toml), "--store", str(store), "--chunk-size", CHUNK,
+                     "-o", str(c.work / "out"), "--quiet")
+        refused = r.returncode == 2 and self.one_line(r.stderr, str(lock.name))
+        untouched = (victim.read_bytes() == data and not store.exists()
+                     and sorted(p.name for p in self.victims.iterdir()) == before)
+        self.note("lock-link", refused, untouched, f"{how}: exit {r.returncode}, {r.stderr[-200:]!r}")
+
+    def lock_spelling(self) -> None:
+        """Two writers of one store, one through a symbolic link to it: they take the
+        same lock, so the store ends identical to the reference and no lock is left."""
+        c = self.c
+        store = c.fresh("spelling")
+        alias = store.with_name(store.name + "-alias.zarr")
+        os.symlink(store.name, alias)
+        first = c.start(store)
+        deadline = time.monotonic() + 600
+        while not store.exists() and first.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # the alias resolves once the first writer has made the store
+        second = c.start(alias)
+        codes = [p.communicate(timeout=600) and p.returncode for p in (first, second)]
+        same = all(x == 0 for x in codes) and c.identical(store)
+        untouched = not alias.with_name(alias.name + ".lock").exists() and alias.is_symlink()
+        self.note("lock-spelling", same, untouched, f"exit statuses {codes}")
+
+    def output_links(self) -> None:
+        """Links at NAME.nc / NAME.png and at the temporary names tetherjax used to
+        use (.NAME.PID.tmp.SUFFIX, planted with the child's pid as soon as it
+        starts): the sweep succeeds, the outputs are new plain files, every target
+        is untouched."""
+        c = self.c
+        out = c.work / f"links-{c.rng.randrange(1 << 30)}"
+        out.mkdir()
+        victims = {name: self.victim("out") for name in ("nc", "png", "tnc", "tpng")}
+        os.symlink(victims["nc"][0], out / "campaign.nc")
+        if c.rng.random() < 0.5:
+            os.symlink(victims["png"][0], out / "campaign.png")
+        else:
+            os.symlink(self.victims / "missing.png", out / "campaign.png")
+        p = subprocess.Popen([sys.executable, "-c", CODE, "sweep", str(c.toml), "-o", str(out), "--quiet"],
+                             env=c.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        os.symlink(victims["tnc"][0], out / f".campaign.{p.pid}.tmp.nc")
+        os.symlink(victims["tpng"][0], out / f".campaign.{p.pid}.tmp.png")
+        _, err = p.communicate(timeout=600)
+        plain = all((out / n).is_file() and not (out / n).is_symlink() for n in ("campaign.nc", "campaign.png"))
+        untouched = all(path.read_bytes() == data for path, data in victims.values())
+        untouched &= not (self.victims / "missing.png").exists()
+        self.note("output-links", p.returncode == 0 and plain, untouched,
+                  f"exit {p.returncode}, plain outputs {plain}: {err[-200:]!r}")
+
+    def full_disk(self) -> None:
+        """The disk fills after a random number of blocks: one line naming the store,
+        the space free and that rerunning resumes; the resumed store is identical."""
+        c = self.c
+        store = c.fresh("full")
+        blocks = sum(1 for name in c.reference if name.startswith(".tetherjax/done/"))
+        env = dict(c.env, TJ_FULL_AFTER=str(c.rng.randint(0, blocks - 1)))
+        r = self.cli("sweep", str(c.toml), "--store", str(store), "--chunk-size", CHUNK,
+                     "-o", str(c.work / "out"), "--quiet", code=FULL_DISK_CODE, env=env)
+        refused = r.returncode == 2 and self.one_line(
+            r.stderr, str(store), "No space left on device", "bytes free", "run the same command again")
+        resumed = c.run(store)
+        untouched = resumed.returncode == 0 and c.identical(store)
+        self.note("full-disk", refused, untouched,
+                  f"first exit {r.returncode} ({r.stderr[-200:]!r}), resume {resumed.returncode}")
+
+    def full_tmpfs(self) -> None:
+        """As root: a real tmpfs of random size for a store; the same checks."""
+        c = self.c
+        if os.geteuid() != 0 or not shutil.which("mount"):
+            return
+        mnt = Path(tempfile.mkdtemp(prefix="tj-full-", dir=c.work))
+        size = c.rng.choice([48, 96, 160, 256])
+        if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}k", "tmpfs", str(mnt)]).returncode:
+            return
+        try:
+            store = mnt / "s.zarr"
+            r = c.run(store)
+            refused = r.returncode == 2 and self.one_line(r.stderr, str(store), "bytes free",
+                                                          "run the same command again")
+            subprocess.run(["mount", "-o", "remount,size=64m", str(mnt)], check=True)
+            resumed = c.run(store)
+            untouched = resumed.returncode == 0 and c.identical(store)
+            self.note("full-tmpfs", refused, untouched,
+                      f"{size} KiB: first exit {r.returncode} ({r.stderr[-200:]!r}), resume {resumed.returncode}")
+        finally:
+            subprocess.run(["umount", str(mnt)])
+            mnt.rmdir()
+
+    def long_name(self) -> None:
+        """A sweep name or a store name near and beyond the file system's NAME_MAX: a
+        name whose files (and temporaries) fit runs; one that does not is refused in
+        one line before anything is computed (no output folder, no store)."""
+        c = self.c
+        limit = os.pathconf(c.work, "PC_NAME_MAX")
+        length = c.rng.randint(limit - 40, limit + 60)
+        out = c.work / f"long-{c.rng.randrange(1 << 30)}"
+        if c.rng.random() < 0.5:  # the sweep's name
+            name = "n" * length
+            toml = out.with_suffix(".toml")
+            toml.write_text(TOML.replace('"campaign"', f'"{name}"'))
+            too_long = length + len(".png") > limit  # (its temporary is longer still)
+            args = ["sweep", str(toml), "-o", str(out), "--quiet"]
+            made = [out]
+        else:  # the store's name
+            store = c.work / ("s" * length)
+            too_long = length + len(".lock") > limit  # (its creation folder is longer still)
+            args = ["sweep", str(c.toml), "--store", str(store), "--chunk-size", CHUNK,
+                    "-o", str(out), "--quiet"]
+            made = [store, out]
+        start = time.monotonic()
+        r = self.cli(*args)
+        seconds = time.monotonic() - start
+        if r.returncode == 0:  # it fitted, temporaries included: ran to the end
+            refused, untouched = not too_long, not too_long
+        else:
+            refused = r.returncode == 2 and self.one_line(r.stderr, "choose a shorter name")
+            untouched = not any(os.path.lexists(m) for m in made)
+        self.note("long-name", refused, untouched,
+                  f"{length} bytes (limit {limit}): exit {r.returncode} after {seconds:.1f} s, "
+                  f"{r.stderr[-200:]!r}")
+
+    def signal_write(self) -> None:
+        """SIGINT (or SIGTERM) at a random moment of the NetCDF write of a 2·10^6-point
+        sweep: exit 130 (143) within seconds, one line, no temporary, no NAME.nc."""
+        c = self.c
+        toml = c.work / "big.toml"
+        toml.write_text(BIG_TOML)
+        out = c.work / f"sig-{c.rng.randrange(1 << 30)}"
+        out.mkdir()
+        sig, code = c.rng.choice([(signal.SIGINT, 130), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
+        p = subprocess.Popen([sys.executable, "-m", "tetherjax", "sweep", str(toml), "-o", str(out), "--quiet"],
+                             env=c.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 900
+        while not list(out.glob(".big.*tmp.nc")) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(c.rng.uniform(0.0, 1.0))
+        p.send_signal(sig)
+        sent = time.monotonic()
+        try:
+            _, err = p.communicate(timeout=60)
+            hung = False
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _, err = p.communicate()
+            hung = True
+        seconds = time.monotonic() - sent
+        left = sorted(x.name for x in out.iterdir())
+        refused = not hung and p.returncode in (code, 0) and (p.returncode == 0 or self.one_line(err))
+        untouched = (left == [] if p.returncode != 0 else left == ["big.nc", "big.png"])
+        self.note("signal-write", refused, untouched,
+                  f"{signal.Signals(sig).name}: exit {p.returncode} after {seconds:.1f} s"
+                  f"{' (HUNG)' if hung else ''}, left {left}, {err[-200:]!r}")
+
+    def report(self) -> None:
+        if not self.tally:
+            return
+        print("\nattack         trials  clear  untouched")
+        for kind, rows in self.tally.items():
+            print(f"{kind:13s} {len(rows):7d} {sum(r for r, _ in rows):6d} {sum(u for _, u in rows):10d}")
+        rows = [x for v in self.tally.values() for x in v]
+        print(f"{'all':13s} {len(rows):7d} {sum(r for r, _ in rows):6d} {sum(u for _, u in rows):10d}")
+
+
+OUTPUT_ATTACKS = {"lock-link": "lock_link", "lock-spelling": "lock_spelling",
+                  "output-links": "output_links", "full-disk": "full_disk",
+                  "full-tmpfs": "full_tmpfs", "long-name": "long_name",
+                  "signal-write": "signal_write"}
+"""--only names of the output attacks and their methods."""
+
+
+def run_output_attacks(c: Campaign, only: set[str], trials: int) -> OutputAttacks:
+    attacks = OutputAttacks(c)
+    for kind, method in OUTPUT_ATTACKS.items():
+        if kind in only or "outputs" in only:
+            for _ in range(trials if kind != "signal-write" else max(1, trials // 2)):
+                getattr(attacks, method)()
+    return attacks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=12)
@@ -218,8 +493,11 @@ def main() -> None:
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--only", default="kill,term,writers,damage,disk",
-                    help="comma-separated kinds of trial to run")
+    ap.add_argument("--outputs", type=int, default=6,
+                    help="trials of each output attack (signal-write: half as many)")
+    ap.add_argument("--only", default="kill,term,writers,damage,disk,outputs",
+                    help="comma-separated kinds of trial to run ('outputs': every output "
+                    f"attack, or some of {', '.join(OUTPUT_ATTACKS)})")
     args = ap.parse_args()
     only = set(args.only.split(","))
     for kind in ("kills", "terms", "writers", "damage"):
@@ -238,6 +516,7 @@ def main() -> None:
             c.damage()
         if "disk" in only:
             c.disk()
+        attacks = run_output_attacks(c, only, args.outputs)
         print("\nkind      trials  identical")
         for kind, oks in c.results.items():
             print(f"{kind:8s} {len(oks):7d} {sum(oks):10d}")
@@ -246,6 +525,7 @@ def main() -> None:
         if c.early_terms:
             print(f"note: {c.early_terms} SIGTERM(s) arrived during start-up, before main() "
                   "installs its handler (default action, nothing written); sent again")
+        attacks.report()
         for note in c.notes:
             print("note:", note)
 

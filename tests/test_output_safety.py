@@ -38,6 +38,16 @@ start = 1e-5
 stop = 1e-4
 num = 4
 """
+RISK = """name = "r"
+samples = 1024
+[fixed]
+rho_cds_m = 2e-9
+ea_m = 20.0
+[inputs.lam]
+distribution = "lognormal"
+median = 1.5e-5
+gsd = 1.2
+"""
 LAM = np.geomspace(1e-7, 1e-3, 12)
 ENV = dict(os.environ, TETHERJAX_CACHE_DIR="off", JAX_PLATFORMS="cpu")
 
@@ -268,6 +278,19 @@ def test_a_store_name_too_long_is_refused_before_computing(tmp_path, monkeypatch
     assert main(["sweep", str(toml), "--store", str(store), "-o", str(tmp_path / "out")]) == 2
     one_line_error(capsys, "--store", "is longer than the", "bytes a file name may have")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_risk_file_name_too_long_is_refused_before_computing(tmp_path, monkeypatch, capsys):
+    import tetherjax._risk.estimators as estimators
+
+    def boom(*args, **kwargs):
+        raise AssertionError("computed before refusing")
+
+    monkeypatch.setattr(estimators, "run", boom)
+    risk = write(tmp_path, RISK.replace('"r"', '"' + "r" * 250 + '"'), "r.toml")
+    assert main(["risk", str(risk), "-o", str(tmp_path / "out")]) == 2
+    one_line_error(capsys, "r.toml: name:", "choose a shorter name")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.toml"]
 
 
 def test_check_output_names_reads_the_limit_of_the_file_system(tmp_path):

@@ -34,8 +34,8 @@ def register(subparsers) -> None:
     parser.add_argument(
         "-o", "--output", dest="out_dir", default="results", metavar="DIR",
         help="output folder for NAME.nc and NAME.png (default: results/); existing files "
-        "of the same name are replaced (atomically, once the new ones are complete) and "
-        "the summary says so",
+        "of the same name are replaced (atomically, once the new ones are complete; a "
+        "symbolic link there is replaced itself, its target untouched) and the summary says so",
     )
     parser.add_argument("--out-dir", dest="out_dir", help=argparse.SUPPRESS)  # old spelling
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")

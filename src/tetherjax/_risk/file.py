@@ -295,6 +295,7 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
 
     spec = load_risk_file(path)
     path = Path(path)
+    _check_output_names(spec, path, Path(out_dir))
     n = int(samples or spec.samples)
     key = jax.random.key(spec.seed)
     try:
@@ -347,6 +348,16 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
             plot_design_curve(curve, design, spec.design, path=paths[-1], title=spec.name,
                               confidence=spec.confidence, samples=n)
     return RiskRun(spec, r, design, curve, ds, paths)
+
+
+def _check_output_names(spec: RiskSpec, path: Path, out: Path) -> None:
+    """Refuse names too long for the file system (the outputs' and their
+    temporaries') before anything is computed (issue 27)."""
+    from .._output.atomic import check_names, check_output_names
+
+    check_names([out], "-o/--output")
+    check_output_names([out / f"{spec.name}{tail}" for tail in (".nc", "-margin.png", "-design.png")],
+                       f"{path}: name")
 
 
 def to_dataset(spec: RiskSpec, r, design, curve):

@@ -13,8 +13,11 @@ Verification (issue 11).  A marker also records the CRC-32 of every chunk file i
 block wrote and a digest of itself (:mod:`tetherjax._sweep.integrity`); a run that
 resumes a store checks every marked block against its files and computes the bad
 ones again, and :func:`verify_store` (``tetherjax verify PATH``) reports them.  One
-writer at a time: a run on one machine holds the lock ``PATH.lock``
-(:mod:`tetherjax._sweep.lock`), so a second one waits, then finds the work done.
+writer at a time: a run on one machine holds the lock ``PATH.lock`` beside the
+resolved store path (:mod:`tetherjax._sweep.lock`), so a second one, however it
+spells the path, waits, then finds the work done.  A failed write (a full disk)
+is one :class:`~tetherjax._output.atomic.WriteError` naming the store and the space
+free; the blocks done are kept and the same command resumes.
 
 Crash safety (the marker protocol).  ``PATH/.tetherjax/done/<block index>`` says
 that every chunk of that block is written: it is created *after* the block's data,
