@@ -430,7 +430,9 @@ class OutputAttacks:
 
     def signal_write(self) -> None:
         """SIGINT (or SIGTERM) at a random moment of the NetCDF write of a 2·10^6-point
-        sweep: exit 130 (143) within seconds, one line, no temporary, no NAME.nc."""
+        sweep: exit 130 (143) within seconds, one line, no temporary and no NAME.nc
+        (or, if the signal came after its rename, while the map was drawn, a
+        complete NAME.nc)."""
         c = self.c
         toml = c.work / "big.toml"
         toml.write_text(BIG_TOML)
@@ -455,10 +457,23 @@ class OutputAttacks:
         seconds = time.monotonic() - sent
         left = sorted(x.name for x in out.iterdir())
         refused = not hung and p.returncode in (code, 0) and (p.returncode == 0 or self.one_line(err))
-        untouched = (left == [] if p.returncode != 0 else left == ["big.nc", "big.png"])
+        # A signal after the NetCDF write (while the map is drawn) leaves NAME.nc,
+        # complete; never a temporary or a half-written file.
+        complete = left == [] or (left in (["big.nc"], ["big.nc", "big.png"]) and self.complete(out / "big.nc"))
+        untouched = complete and (p.returncode != 0 or left == ["big.nc", "big.png"])
         self.note("signal-write", refused, untouched,
                   f"{signal.Signals(sig).name}: exit {p.returncode} after {seconds:.1f} s"
                   f"{' (HUNG)' if hung else ''}, left {left}, {err[-200:]!r}")
+
+    @staticmethod
+    def complete(nc: Path) -> bool:
+        import xarray as xr
+
+        try:
+            with xr.open_dataset(nc) as ds:
+                return ds.sizes == {"ea_m": 200, "lam": 500, "rho_cds_m": 20} and bool(ds.valid.any())
+        except Exception:  # noqa: BLE001 - any failure to read it: not complete
+            return False
 
     def report(self) -> None:
         if not self.tally:

@@ -280,6 +280,23 @@ def test_a_store_name_too_long_is_refused_before_computing(tmp_path, monkeypatch
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
+def test_a_model_sweep_name_too_long_is_refused_before_computing(tmp_path, monkeypatch, capsys):
+    import tetherjax._sweep.model_sweep as model_sweep
+
+    def boom(*args, **kwargs):
+        raise AssertionError("computed before refusing")
+
+    monkeypatch.setattr(model_sweep, "model_sweep", boom)
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    monkeypatch.syspath_prepend(str(examples))
+    text = (examples / "lorenz.toml").read_text().replace('name = "lorenz"', 'name = "' + "l" * 300 + '"')
+    assert "l" * 300 in text
+    toml = write(tmp_path, text, "lorenz.toml")
+    assert main(["sweep", str(toml), "-o", str(tmp_path / "out")]) == 2
+    one_line_error(capsys, "lorenz.toml: name:", "is longer than the", "choose a shorter name")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lorenz.toml"]
+
+
 def test_a_risk_file_name_too_long_is_refused_before_computing(tmp_path, monkeypatch, capsys):
     import tetherjax._risk.estimators as estimators
 

@@ -17,6 +17,7 @@ from .file import (
     _Checker,
     _parse_axis,
     _parse_plot,
+    check_destinations,
     register_sweep_kind,
     write_netcdf,
 )
@@ -112,6 +113,7 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
     from .model_sweep import model_sweep
 
     model, spec = parse_model_sweep(path, data, text)
+    replaced = check_destinations(spec, out_dir)  # before computing: folders, names, links
     name, axes, fixed, spacing, quantities, plot = (
         spec.name, spec.axes, spec.fixed, spec.spacing, spec.quantities, spec.plot)
     attrs = {"sweep_name": name, "sweep_file": str(path), "sweep_file_contents": text,
@@ -129,7 +131,7 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
     nc_path = write_netcdf(ds, out_dir / f"{name}.nc")
     png_path = out_dir / f"{name}.png"
     plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
-    return SweepRun(ds, nc_path, png_path, seconds)
+    return SweepRun(ds, nc_path, png_path, seconds, replaced=replaced)
 
 
 def _run(path: Path, data: dict[str, Any], text: str, out_dir: Path, quiet: bool,
