@@ -263,20 +263,25 @@ def test_a_full_disk_while_creating_a_store_leaves_no_store(tmp_path, monkeypatc
 def test_a_name_too_long_is_refused_before_computing(tmp_path, monkeypatch, capsys, length, fragment):
     _no_compute(monkeypatch)
     toml = write(tmp_path, SMALL.replace('"small"', '"' + "n" * length + '"'))
-    assert main(["sweep", str(toml), "-o", str(tmp_path / "out")]) == 2
-    one_line_error(capsys, "s.toml: name:", fragment, "choose a shorter name")
-    assert main(["sweep", str(toml), "--store", str(tmp_path / "s.zarr"), "-o", str(tmp_path / "out")]) == 2
-    one_line_error(capsys, fragment)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    for out in (tmp_path / "new", tmp_path / "out"):  # a folder to make, one that exists
+        (tmp_path / "out").mkdir(exist_ok=True)
+        assert main(["sweep", str(toml), "-o", str(out)]) == 2
+        one_line_error(capsys, "s.toml: name:", fragment, "choose a shorter name")
+        assert main(["sweep", str(toml), "--store", str(tmp_path / "s.zarr"), "-o", str(out)]) == 2
+        one_line_error(capsys, fragment)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
+    assert not list((tmp_path / "out").iterdir())
 
 
 def test_a_store_name_too_long_is_refused_before_computing(tmp_path, monkeypatch, capsys):
     _no_compute(monkeypatch)
     toml = write(tmp_path, SMALL)
-    # Fits itself (250 bytes), but not its lock (PATH.lock) or its creation folder.
-    store = tmp_path / ("s" * 245 + ".zarr")
-    assert main(["sweep", str(toml), "--store", str(store), "-o", str(tmp_path / "out")]) == 2
-    one_line_error(capsys, "--store", "is longer than the", "bytes a file name may have")
+    # Fits itself (250 bytes) but not its lock (PATH.lock) or its creation folder; then
+    # too long itself, in a folder that exists (where looking at it raises ENAMETOOLONG).
+    for length in (245, 300):
+        store = tmp_path / ("s" * length + ".zarr")
+        assert main(["sweep", str(toml), "--store", str(store), "-o", str(tmp_path / "out")]) == 2
+        one_line_error(capsys, "--store", "is longer than the", "bytes a file name may have")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 

@@ -556,25 +556,27 @@ def check_destinations(spec: SweepSpec, out_dir: Path, store: str | Path | None 
     (:mod:`tetherjax._output.atomic`)."""
     from .._output.atomic import check_names, check_output_names
 
-    _writable_folder(out_dir, "-o/--output")
+    # The lengths first: looking at a name too long (exists, is_dir) raises ENAMETOOLONG.
     check_names([out_dir], "-o/--output")
+    _writable_folder(out_dir, "-o/--output")
     outputs = [out_dir / f"{spec.name}.png"] + ([] if store is not None else [out_dir / f"{spec.name}.nc"])
+    check_output_names(outputs, f"{spec.path}: name")
     for file in outputs:
         if not file.is_symlink() and file.exists() and not file.is_file():
             raise SweepFileError(f"-o/--output {out_dir}: {file} exists and is not a file")
-    check_output_names(outputs, f"{spec.path}: name")
     if store is not None:
         from .lock import lock_path
         from .store import creation_pattern
 
         store = Path(store)
+        check_names([store], "--store")
+        check_names([lock_path(store), creation_pattern(store)], "--store")
         if store.exists() and not store.is_dir():
             raise SweepFileError(f"--store {store}: exists and is not a folder (a Zarr store is one)")
         if store.is_symlink() and not store.exists():
             raise SweepFileError(f"--store {store}: is a symbolic link to a missing "
                                  f"{os.readlink(store)}; tetherjax refuses to write through it")
         _writable_folder(store.parent, "--store")
-        check_names([store, lock_path(store), creation_pattern(store)], "--store")
     return tuple(f for f in outputs if f.is_file() or f.is_symlink())
 
 
