@@ -569,8 +569,7 @@ def check_destinations(spec: SweepSpec, out_dir: Path, store: str | Path | None 
         from .store import creation_pattern
 
         store = Path(store)
-        check_names([store], "--store")
-        check_names([lock_path(store), creation_pattern(store)], "--store")
+        check_names([store, lock_path(store), creation_pattern(store)], "--store")
         if store.exists() and not store.is_dir():
             raise SweepFileError(f"--store {store}: exists and is not a folder (a Zarr store is one)")
         if store.is_symlink() and not store.exists():
