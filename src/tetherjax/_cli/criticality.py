@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.point:
         return _point(args)
-    from .._output.atomic import atomic_output, check_writable_folder
+    from .._output.atomic import atomic_output, check_writable_folder, write_netcdf_atomically
     from .._output.progress import Progress
 
     out = Path(args.output)
@@ -107,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
     ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
     with progress.stage(f"writing {out / 'criticality.nc'} and the map"):
-        with atomic_output(out / "criticality.nc") as tmp:
-            ds.to_netcdf(tmp)
+        write_netcdf_atomically(ds, out / "criticality.nc")
         note = (PAPER["rho_cds_m"], PAPER["ea_m"])
         inside = xv[0] <= note[0] <= xv[-1] and yv[0] <= note[1] <= yv[-1]
         mark = (*note, "the Note's example (subcritical)") if inside else None
