@@ -297,7 +297,7 @@ def test_a_model_sweep_name_too_long_is_refused_before_computing(tmp_path, monke
     text = (examples / "lorenz.toml").read_text().replace('name = "lorenz"', 'name = "' + "l" * 300 + '"')
     assert "l" * 300 in text
     toml = write(tmp_path, text, "lorenz.toml")
-    assert main(["sweep", str(toml), "-o", str(tmp_path / "out")]) == 2
+    assert main(["sweep", str(toml), "--allow-import", "-o", str(tmp_path / "out")]) == 2
     one_line_error(capsys, "lorenz.toml: name:", "is longer than the", "choose a shorter name")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lorenz.toml"]
 

@@ -28,7 +28,7 @@ def _range(text: str) -> tuple[float, float, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected LO:HI:N, got {text!r}") from None
     if not (0 < out[0] < out[1] and math.isfinite(out[1]) and out[2] >= 2):
-        raise argparse.ArgumentTypeError(f"need 0 < LO < HI finite and N >= 2, got {text!r}")
+        raise argparse.ArgumentTypeError(f"need LO:HI:N with 0 < LO < HI finite and N >= 2, got {text!r}")
     return out
 
 
