@@ -35,3 +35,25 @@ def note_groups(rng: np.random.Generator, n: int) -> tj.Params:
     ea_m = 10 ** rng.uniform(np.log10(0.45), 4.0, n)
     rho = 10 ** rng.uniform(-12.0, -8.0, n)
     return tj.Params.paper(lam=lam, ea_m=ea_m, rho_cds_m=rho)
+
+
+def extreme_params(rng: np.random.Generator, n: int) -> tj.Params:
+    """The whole valid domain of the Note's groups, edges and extremes included: EA/m
+    from 1 + 1e-15 times the load 3 ω² l0 up to 1.7e308 N/kg, ρ_s C_D S/m from 1e-290
+    of its largest value up to it (and 0), λ from 1e-300 up to LAM_MAX (and 0), all
+    log-uniform; orbit fields and l0 physical (1 mm to 300 km), Ω of either sign.
+    (Values stay normal numbers: XLA's CPU backend flushes subnormals to zero.)"""
+    u = lambda a, b: 10 ** rng.uniform(a, b, n)  # noqa: E731
+    radius = rng.uniform(6.5e6, 7.5e6, n)
+    omega = np.sqrt(MU / radius**3) * rng.uniform(0.9, 1.1, n)
+    omega_earth = rng.uniform(-1e-4, 1e-4, n)
+    l0 = u(-3.0, 5.5)
+    load = 3 * omega**2 * l0
+    with np.errstate(over="ignore"):
+        ea_m = np.minimum(load * (1 + u(-15.0, 310.0)), 1.7e308)
+    l_s = l0 * (1 + load / (ea_m - load))
+    rho_max = 6 * l_s / (radius**2 * (1 - omega_earth / omega) ** 2)
+    rho = rho_max * np.minimum(u(-290.0, 0.0), 1 - 1e-12)
+    rho = np.where(rng.uniform(0, 1, n) < 0.05, 0.0, rho)
+    lam = np.where(rng.uniform(0, 1, n) < 0.05, 0.0, u(-300.0, 100.0))
+    return tj.Params(lam, ea_m, rho, radius, omega, omega_earth, l0)

@@ -10,7 +10,7 @@ from scipy import stats
 import tetherjax as tj
 from tetherjax._risk.estimators import wilson_interval
 from tetherjax._risk.intervals import clopper_pearson_interval
-from tetherjax._risk.problem import make_problem
+from tetherjax._risk.problem import make_problem, verdict
 from tetherjax._risk.estimators import estimate
 from tetherjax._risk.sampling import BLOCK
 
@@ -218,6 +218,36 @@ def test_no_steady_state_counts_as_unstable():
     r = tj.risk({"ea_m": tj.Uniform(0.2, 0.4)}, {"lam": 1e-6}, samples=5000, keep=100)
     assert r.probability == 1.0 and r.no_steady_state == 1.0
     assert np.all(np.isnan(r.margin))
+
+
+def test_stiff_tethers_are_stable_not_without_steady_state():
+    """Issue 27.4: EA/m in [1e298, 4e299] is stable at every point (is_stable), but λ*
+    was NaN there and the NaN mark erased the packed verdict: P = 1, all "no steady
+    state"."""
+    r = tj.risk({"ea_m": tj.Uniform(1e298, 4e299)}, {"rho_cds_m": 2e-9, "lam": 1.5e-5},
+                samples=5000, keep=100)
+    assert r.probability == 0.0 and r.no_steady_state == 0.0
+    assert np.all(np.isfinite(r.margin)) and np.all(r.margin > 1e280)
+    # Without drag nothing is stable and λ* does not exist, but the steady state does.
+    r = tj.risk({"ea_m": tj.Uniform(10.0, 30.0)}, {"rho_cds_m": 0.0, "lam": 1e-6}, samples=500)
+    assert r.probability == 1.0 and r.no_steady_state == 0.0
+
+
+def test_verdict_agrees_with_is_stable_over_the_extreme_domain():
+    """Sample by sample over the whole valid domain (log-uniform extremes of every
+    group): the risk verdict is is_stable's, the steady state the equilibrium's, and
+    ln(λ*/λ) is finite wherever λ > 0 has a stable interval."""
+    from .domain import extreme_params
+
+    for seed in range(3):
+        p = extreme_params(np.random.default_rng(seed), 20000)
+        v = verdict(p)
+        valid = np.asarray(tj.equilibrium(p).valid)
+        np.testing.assert_array_equal(np.asarray(v.unstable), ~np.asarray(tj.is_stable(p)))
+        np.testing.assert_array_equal(np.asarray(v.steady), valid)
+        has = np.asarray(tj.stability_interval(p).nonempty) & (np.asarray(p.lam) > 0)
+        assert np.isfinite(np.asarray(v.log_margin)[has]).all()
+        assert np.isnan(np.asarray(v.log_margin)[~has]).all()
 
 
 def test_user_samples_and_copula():

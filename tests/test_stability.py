@@ -4,11 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tetherjax as tj
 from tetherjax._stability.routh_hurwitz import lambda_form, stable_in_lambda
 
-from .domain import note_groups, random_params
+from .domain import extreme_params, note_groups, random_params
 
 
 def _lapack_growth(p):
@@ -135,3 +137,45 @@ def test_bad_input_is_never_stable():
     lam_star = np.asarray(tj.lambda_crit(p))
     assert np.isfinite(lam_star[0]) and np.isnan(lam_star[3]) and np.isnan(lam_star[4])
     assert np.isnan(np.asarray(tj.boundary_function(p))[1:4]).all()
+
+
+def _interval_verdict(p):
+    """Stability read off stability_interval: lo < λ < hi (λ = 0 included where lo = 0)."""
+    lo, hi, nonempty = (np.asarray(x) for x in tj.stability_interval(p))
+    lam = np.asarray(p.lam)
+    return nonempty & ((lam > lo) | (lo == 0)) & (lam < hi), lo, hi, nonempty
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_extreme_domain_lambda_crit_finite_and_agrees_with_is_stable(seed):
+    """Issue 27.4: λ* was NaN from EA/m ≈ 7.5e157 up (A = -β1² underflowed) and is_stable
+    wrong for drag below ~1e-160 1/m (Δ̃3 ~ c_x² underflowed).  Over the whole valid
+    domain, log-uniform extremes of every group: the interval is finite where nonempty,
+    λ* > 0, the verdict it implies is is_stable's at every point, and is_stable is the
+    sign of the kernel's growth rate wherever that is non-zero."""
+    p = extreme_params(np.random.default_rng(seed), 4000)
+    valid = np.asarray(tj.equilibrium(p).valid)
+    stable = np.asarray(tj.is_stable(p))
+    derived, lo, hi, nonempty = _interval_verdict(p)
+    assert valid.mean() > 0.8 and 0.3 < stable[valid].mean() < 0.98
+    assert np.isfinite(lo[nonempty]).all() and np.isfinite(hi[nonempty]).all()
+    # Wherever there is drag the point has a stable λ-interval (λ* exists).
+    drag = valid & (np.asarray(p.rho_cds_m) > 0)
+    assert nonempty[drag].all() and (hi[drag] > 0).all()
+    np.testing.assert_array_equal(derived[valid], stable[valid])
+    np.testing.assert_array_equal(np.asarray(tj.lambda_crit(p))[nonempty], hi[nonempty])
+    growth = np.asarray(tj.growth_rate(p))
+    assert np.isfinite(growth[valid]).all()
+    clear = valid & (growth != 0)
+    np.testing.assert_array_equal(stable[clear], growth[clear] < 0)
+
+
+def test_stiff_tether_lambda_crit_scales_as_stiffness():
+    """λ* ∝ EA/m for stiff tethers (roots of order 1/μ): finite and in proportion up
+    to the domain's end (strain STRAIN_MIN), where the unscaled quadratic gave NaN from
+    ~7.5e157."""
+    ea = np.array([1e100, 1e158, 1e200, 1e299])
+    lam_star = np.asarray(tj.lambda_crit(tj.Params.paper(ea_m=ea)))
+    np.testing.assert_allclose(lam_star / ea, lam_star[0] / ea[0], rtol=1e-12)
+    assert np.asarray(tj.is_stable(tj.Params.paper(ea_m=ea, lam=1e90))).all()

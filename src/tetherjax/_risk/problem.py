@@ -185,12 +185,21 @@ def verdict(p: Params) -> Verdict:
     # The three results packed into one array, written once: each separate output
     # would be an XLA fusion recomputing the whole form (tetherjax._numerics.fusion).
     code = stable.astype(jnp.float64) + 2.0 * steady.astype(jnp.float64)
-    packed = materialised(jax.lax.complex(jnp.where(ok, lam_star, jnp.nan), code))
+    # The mark of "no λ*" is finite (-1; λ* > 0 where ok): a NaN real part would make
+    # the imaginary part NaN too in XLA's complex division (fusion.materialised) and
+    # lose the verdict.
+    packed = materialised(jax.lax.complex(jnp.where(ok, lam_star, -1.0), code))
     lam_star, code = jnp.real(packed), jnp.imag(packed)
-    stable, steady, ok = (code == 1.0) | (code == 3.0), code >= 2.0, jnp.isfinite(lam_star)
+    stable, steady, ok = (code == 1.0) | (code == 3.0), code >= 2.0, lam_star > 0
     # Double where: masked points give NaN without NaN in the derivatives of the rest.
-    log_margin = jnp.where(ok, jnp.log(jnp.where(ok, lam_star, 1.0) / jnp.where(ok, lam, 1.0)),
-                           jnp.nan)
+    # The ratio itself may overflow (λ* ~ 1e300 for the stiffest tethers, λ ~ 1e-300);
+    # then the difference of the logarithms.
+    num, den = jnp.where(ok, lam_star, 1.0), jnp.where(ok, lam, 1.0)
+    ratio = num / den
+    in_range = jnp.isfinite(ratio) & (ratio > 0)
+    log_margin = jnp.where(in_range, jnp.log(jnp.where(in_range, ratio, 1.0)),
+                           jnp.log(num) - jnp.log(den))
+    log_margin = jnp.where(ok, log_margin, jnp.nan)
     return Verdict(~stable, log_margin, steady)
 
 

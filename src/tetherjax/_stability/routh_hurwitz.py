@@ -15,9 +15,23 @@ the monic a0 and Δ3 lose them all (at EA/m ~ 1e18 for the Note's system).  In i
 Δ3 = Δ̃3/μ² with Δ̃3 = a3 c2 c1 - c1² - μ a3² c0.
 
 λ enters only k_zx, so a3 and c2 do not depend on λ while c1 = α1 + β1 λ and
-c0 = α0 + β0 λ are linear in it.  Δ̃3 is then a quadratic A λ² + B λ + C with A = -β1²
-< 0: at fixed values of the other fields the stable set in λ is an interval, whose
-upper end is the exact critical gradient λ*.  Classification evaluates that quadratic
+c0 = α0 + β0 λ are linear in it.  Δ̃3 is then a quadratic in λ with leading
+coefficient -β1² < 0: at fixed values of the other fields the stable set in λ is an
+interval, whose upper end is the exact critical gradient λ*.
+
+The quadratic is scaled twice, by powers of two as the spectrum's guard path is
+(:mod:`tetherjax._spectrum.split`).  a3 and c1 are proportional to the drag
+(c_x ∝ ρ_s C_D S/m, and Z_s of Eq. (25) too), so a3, α1 and β1 are divided by d = 2^k,
+a3 = m 2^k with 1 <= m < 2, and every term of Δ̃3 by d²: otherwise Δ̃3 ~ c_x²
+underflows for weak drag (ρ_s C_D S/m below ~1e-160 1/m) and a stable point reads
+unstable.  And the quadratic is written in t = s λ, s = 2^e with μ = m' 2^e: with the
+divided α's and β's, Δ̃3/d² = (A t + B) t + C, A = -(β1/s)², B = (a3 c2 - 2 α1)(β1/s)
+- (μ/s) a3² β0, C = a3 c2 α1 - α1² - μ a3² α0.  β1 = 6 μ Z_s/d is of order μ and the
+roots of order 1/μ, so in λ itself A ~ μ² underflows to zero for stiff tethers (EA/m
+above ~1e158 N/kg for the Note's other values) and λ* is lost, while in t every
+coefficient is of order one however small μ (down to STRAIN_MIN/3).  Scaling by a
+power of two is exact: wherever the unscaled form neither underflows nor overflows
+both give the same bits, signs and roots.  Classification evaluates that quadratic
 (the same arithmetic whether its coefficients are computed per point or once per point
 of the other axes of a sweep), so elementwise and interval-based sweeps agree exactly,
 up to one caveat of XLA's CPU backend: it contracts multiply-adds into FMAs differently
@@ -37,14 +51,16 @@ from .._model.masking import nan_unless
 from .._model.params import Params
 from .._numerics.compilation import kernel_jit
 from .._numerics.fusion import materialised
-from .._spectrum.coefficients import scaled_polynomial
+from .._spectrum.coefficients import drag_damping, scaled_polynomial
 
 
 class LambdaForm(NamedTuple):
     """The λ-dependence of the Routh-Hurwitz quantities at fixed other fields, on the
-    scaled polynomial: c1 = alpha1 + beta1 λ, c0 = alpha0 + beta0 λ,
-    Δ̃3 = μ² Δ3 = (A λ + B) λ + C, and a3, c2 (field ``a2``), μ.  ``valid`` is True where
-    a steady state exists (λ itself is not checked)."""
+    scaled polynomial, with a3 and c1 divided by ``damping`` = d (module docstring):
+    c1 = d (alpha1 + beta1 λ), c0 = alpha0 + beta0 λ, a3 = d × field ``a3``,
+    Δ̃3 = μ² Δ3 = d² ((A t + B) t + C) in t = ``scale`` · λ (1/m; ``scale`` = 2^e ≈ μ),
+    c2 (field ``a2``), μ.  ``valid`` is True where a steady state exists (λ itself is not
+    checked)."""
 
     a3: jax.Array
     a2: jax.Array
@@ -57,6 +73,17 @@ class LambdaForm(NamedTuple):
     C: jax.Array
     valid: jax.Array
     mu: jax.Array
+    scale: jax.Array
+    damping: jax.Array
+
+
+def _binary_scale(mu: jax.Array) -> jax.Array:
+    """2^e with μ = m 2^e, 1 <= m < 2, e clipped to [-1000, 1000] (so 2^e is a normal
+    number): built from μ's exponent bits, exact, without a derivative (a piecewise
+    constant).  Arbitrary but harmless where μ is not a positive normal number."""
+    bits = jax.lax.bitcast_convert_type(jax.lax.stop_gradient(mu), jnp.int64)
+    e = jnp.clip(((bits >> 52) & 0x7FF) - 1023, -1000, 1000)
+    return jax.lax.bitcast_convert_type((e + 1023) << 52, jnp.float64)
 
 
 @jax.jit
@@ -70,18 +97,27 @@ def lambda_form(p: Params) -> LambdaForm:
     own, all the λ-independent work is done once per point of the other axes.
     """
     p0 = p.replace(lam=0.0).broadcast()
-    zeros = jnp.zeros_like(p0.lam)
-    d_lam = jax.tree.map(jnp.zeros_like, p0).replace(lam=jnp.ones_like(zeros))
+    # Exact powers of two (module docstring): d ≈ a3 = 3 c_x divides a3 and c1, which
+    # vanish like the drag, and s ≈ μ turns λ into t = s λ.  The λ-slopes come from the
+    # tangent dλ = 1/d, so that β1/d and β0/d are formed without underflow.
+    d = _binary_scale(3.0 * drag_damping(p0))
+    inv_d = 1.0 / d
+    d_lam = jax.tree.map(jnp.zeros_like, p0).replace(lam=jnp.broadcast_to(inv_d, p0.shape))
     (poly0, valid), (dpoly, _) = jax.jvp(scaled_polynomial, (p0,), (d_lam,))
-    a3, c2, mu = poly0.a3, poly0.c2, poly0.mu
-    alpha1, beta1 = poly0.c1, dpoly.c1
-    alpha0, beta0 = poly0.c0, dpoly.c0
+    c2, mu = poly0.c2, poly0.mu
+    scale = _binary_scale(mu)
+    inv_scale = 1.0 / scale
+    a3 = poly0.a3 * inv_d
+    alpha1, beta1 = poly0.c1 * inv_d, dpoly.c1
+    alpha0, beta0 = poly0.c0, dpoly.c0 * d
+    beta1_t = beta1 * inv_scale
     a3c2 = a3 * c2
     mu_a3_sq = mu * a3 * a3
-    quad_a = -beta1 * beta1
-    quad_b = a3c2 * beta1 - 2.0 * alpha1 * beta1 - mu_a3_sq * beta0
+    quad_a = -beta1_t * beta1_t
+    quad_b = a3c2 * beta1_t - 2.0 * alpha1 * beta1_t - (mu * inv_scale) * a3 * a3 * beta0
     quad_c = a3c2 * alpha1 - alpha1 * alpha1 - mu_a3_sq * alpha0
-    return LambdaForm(a3, c2, alpha1, beta1, alpha0, beta0, quad_a, quad_b, quad_c, valid, mu)
+    return LambdaForm(a3, c2, alpha1, beta1, alpha0, beta0, quad_a, quad_b, quad_c, valid, mu,
+                      scale, d)
 
 
 def stable_in_lambda(form: LambdaForm, lam: jax.Array) -> jax.Array:
@@ -104,7 +140,8 @@ def _at_lambda(form: LambdaForm, lam):
     form = LambdaForm(*(jnp.broadcast_to(x, shape) for x in form))
     a1 = form.alpha1 + form.beta1 * lam
     a0 = form.alpha0 + form.beta0 * lam
-    delta3 = (form.A * lam + form.B) * lam + form.C
+    t = form.scale * lam
+    delta3 = (form.A * t + form.B) * t + form.C
     return form, lam, a1, a0, delta3
 
 
@@ -118,12 +155,16 @@ def boundary_function(p: Params) -> jax.Array:
     imaginary axis.  Polynomial in the coefficients, so it is smooth in every field
     and can go straight into a user's optimisation (constraint Δ3 > 0).  NaN where no
     steady state exists.  Evaluated through :func:`lambda_form`, the same arithmetic as
-    :func:`is_stable`.
+    :func:`is_stable`.  Its size is that of the monic form, ~ c_x²/μ², which leaves
+    float64's range at extremes (stiff tethers, EA/m above ~1e150 N/kg at the Note's
+    other values: ±inf, the sign kept; drag weaker than ~1e-160 1/m: 0), where
+    :func:`is_stable` and :func:`stability_interval`, on the scaled form, stay exact.
     """
     form, lam, _, _, delta3 = _at_lambda(lambda_form(p), p.lam)
     ok = form.valid & lam_in_range(lam)
     inv_mu = 1.0 / jnp.where(ok, form.mu, 1.0)
-    return jnp.where(ok, delta3 * inv_mu * inv_mu, jnp.nan)
+    d = jnp.where(ok, form.damping, 1.0)
+    return jnp.where(ok, delta3 * d * d * inv_mu * inv_mu, jnp.nan)
 
 
 @kernel_jit
@@ -172,6 +213,9 @@ def interval_from_form(form: LambdaForm) -> tuple[jax.Array, jax.Array, jax.Arra
     λ >= 0.  :func:`stability_interval` masks it; the risk estimators use it directly
     on the form they already have."""
     lo, hi, real = _quadratic_roots_real(form.A, form.B, form.C)
+    # The roots are in t = scale λ (exact power of two, see LambdaForm).
+    inv_scale = 1.0 / form.scale
+    lo, hi = lo * inv_scale, hi * inv_scale
     # a0 > 0 and a1 > 0 as bounds on λ (β0 > 0 and β1 < 0 for a trailing subsatellite).
     beta0 = jnp.where(form.beta0 == 0, 1.0, form.beta0)
     beta1 = jnp.where(form.beta1 == 0, -1.0, form.beta1)
