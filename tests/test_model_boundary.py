@@ -146,3 +146,83 @@ def test_lorenz_newton_flags_nonconvergence_not_a_wrong_state():
     assert list(np.asarray(eq.valid)) == [False, True]
     assert np.isnan(np.asarray(eq.state)[0]).all()
     np.testing.assert_allclose(np.asarray(eq.state)[1], [np.sqrt(8 / 3 * 27)] * 2 + [27.0], rtol=1e-13)
+
+
+def hopf_normal_form(t, x, p):
+    r2 = x[0] ** 2 + x[1] ** 2
+    return jnp.stack([p["mu"] * x[0] - p["omega"] * x[1] + p["s"] * x[0] * r2,
+                      p["omega"] * x[0] + p["mu"] * x[1] + p["s"] * x[1] * r2])  # fmt: skip
+
+
+HOPF_NF = tj.Model(
+    name="hopf_normal_form", vector_field=hopf_normal_form,
+    parameters={"mu": -0.5, "omega": 1.0, "s": -1.0}, equilibrium=lambda p: jnp.zeros(2),
+)  # fmt: skip
+
+VAN_DER_POL = tj.Model(
+    name="van_der_pol",
+    vector_field=lambda t, x, p: jnp.stack([x[1], p["mu"] * (1.0 - x[0] ** 2) * x[1] - x[0]]),
+    parameters={"mu": -0.5}, equilibrium=lambda p: jnp.zeros(2),
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("model", [HOPF_NF, VAN_DER_POL], ids=["hopf-normal-form", "van-der-pol"])
+def test_boundary_at_a_grid_point_is_solved(model):
+    """Issue 27.6: on μ ∈ [-1, 1] the uniform grid has μ = 0 as a sample, where the
+    test function is exactly zero; the kind test needed a strict sign change and the
+    answer was NaN with NOT_CONVERGED."""
+    r = model.find_boundary(model.params(), "mu", -1.0, 1.0)
+    assert int(r.flag) == tj.BoundaryFlag.OK and r.kind_name == "hopf"
+    assert float(r.value) == 0.0 and bool(r.stable_below)
+    # The same boundary off the grid, for comparison.
+    assert abs(float(model.find_boundary(model.params(), "mu", -0.7, 1.0).value)) < 1e-15
+
+
+def test_fast_path_boundary_at_a_sample_is_solved():
+    """The Note's path had no such defect (its solve accepts Δ3 = 0 at an end of the
+    cell): ρ_s C_D S/m = 0 is a sample, Δ3 = 0 exactly there (a3 = a1 = 0), the system
+    marginal (unstable) there and stable just above at λ = 1e-5 < λ*(0+)."""
+    p = tj.Params.paper(lam=1e-5)
+    assert float(tj.boundary_function(p.replace(rho_cds_m=0.0))) == 0.0
+    r = tj.find_boundary(p, "rho_cds_m", 0.0, 1e-10)
+    assert int(r.flag) == tj.BoundaryFlag.OK and float(r.value) == 0.0
+    assert not bool(r.stable_below)
+
+
+def _no_boundary_kernels():
+    lo, hi = 0.5, 1.0  # μ* = 0 is outside: NO_CROSSING
+    return {
+        "boundary": lambda q: HOPF_NF.find_boundary(q, "mu", lo, hi).value,
+        "criticality": lambda q: HOPF_NF.criticality(q, "mu", lo, hi).l1,
+        "curve": lambda q: HOPF_NF.boundary_curve(q, "omega", "mu", jnp.array([1.0, 2.0]),
+                                                  y_lo=lo, y_hi=hi).y.sum(),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("kernel", ["boundary", "criticality", "curve"])
+def test_no_boundary_has_nan_derivatives_in_every_mode(kernel):
+    """Issue 27.5: jax.grad of a NaN answer (no crossing) read 0.0 in the generic
+    engine: the IFT tangent's NaN was a constant, which reverse mode drops."""
+    f = _no_boundary_kernels()[kernel]
+    p = HOPF_NF.params()
+    assert np.isnan(float(f(p)))
+    names = ("mu", "s") if kernel == "curve" else ("mu", "omega", "s")  # omega: the curve's x
+    for jac in (jax.grad, jax.jacfwd, jax.jacrev):
+        d = jac(f)(p)
+        assert all(np.isnan(float(d[n])) for n in names), (jac.__name__, d)
+
+
+def test_boundary_gradients_stay_finite_where_solved():
+    """The NaN weights leave the derivatives of a solved boundary unchanged: the
+    Brusselator's b* = 1 + a² and the normal form's l1 = 2 s/ω at μ* = 0 (on the grid)."""
+    p = BRUSSELATOR.params(a=1.3)
+    for jac in (jax.grad, jax.jacfwd, jax.jacrev):
+        d = jac(lambda q: BRUSSELATOR.find_boundary(q, "b", 0.1, 10.0).value)(p)
+        np.testing.assert_allclose(float(d["a"]), 2.6, rtol=1e-10)
+        assert float(d["b"]) == 0.0
+    d = jax.grad(lambda q: HOPF_NF.criticality(q, "mu", -1.0, 1.0).l1)(HOPF_NF.params())
+    np.testing.assert_allclose([float(d["omega"]), float(d["s"])], [2.0, 2.0], rtol=1e-12)
+    xs = jnp.array([1.0, 2.0])
+    d = jax.grad(lambda x: HOPF_NF.boundary_curve(HOPF_NF.params(), "omega", "mu", x, y_lo=0.5,
+                                                  y_hi=1.0).y.sum())(xs)
+    assert np.isnan(np.asarray(d)).all()

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._model.masking import nan_unless
 from .._model.parameters import ModelParams, pointwise
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -89,6 +90,14 @@ def _at(model: Model, p: ModelParams, name: str, y: jax.Array):
     return pointwise(one, q)
 
 
+def _changes_sign(fa: jax.Array, fb: jax.Array) -> jax.Array:
+    """The test function has a zero in the cell [a, b]: opposite signs at the ends, or
+    zero at exactly one end (a boundary at a grid point is solved, not NOT_CONVERGED:
+    the sample at the zero reads unstable, so the change is in a cell ending there)."""
+    finite = jnp.isfinite(fa) & jnp.isfinite(fb)
+    return finite & ((jnp.sign(fa) * jnp.sign(fb) < 0) | ((fa == 0) != (fb == 0)))
+
+
 def _solve(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> ModelBoundary:
     bracket_ok = jnp.isfinite(lo) & jnp.isfinite(hi) & (lo < hi)
     lo = jnp.where(bracket_ok, lo, 1.0)
@@ -102,8 +111,8 @@ def _solve(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> Mod
     one = bracket_ok & ~scan.bad_input & ~scan.no_steady_state & (scan.count == 1)
     _, _, _, hopf_a, fold_a = _at(model, p, name, scan.a)
     _, _, _, hopf_b, fold_b = _at(model, p, name, scan.b)
-    fold = jnp.sign(fold_a) * jnp.sign(fold_b) < 0
-    hopf = jnp.sign(hopf_a) * jnp.sign(hopf_b) < 0
+    fold = _changes_sign(fold_a, fold_b)
+    hopf = _changes_sign(hopf_a, hopf_b)
     kind = jnp.where(fold, BoundaryKind.FOLD, jnp.where(hopf, BoundaryKind.HOPF, BoundaryKind.NONE))
     kind = kind.astype(jnp.int32)
 
@@ -171,11 +180,13 @@ def _implicit_root_jvp(model, name, primals, tangents):
     d_y = jnp.where(ok, d_y, 1.0)
     tangent = jnp.zeros_like(y)
     for i, n in enumerate(names):
-        if i == iy:
-            continue
-        dv = dp[n]
-        tangent = tangent + jnp.where(ok, -partials[i] / d_y, 0.0) * dv
-    return y, jnp.where(ok, tangent, jnp.nan)
+        # Weight 0 for ``name`` itself, which does not move the root (but takes the
+        # NaN below where the solve failed).
+        weight = jnp.where(ok & (i != iy), -partials[i] / d_y, 0.0)
+        tangent = tangent + weight * dp[n]
+    # NaN weights, not a NaN constant: reverse mode transposes the linear map and
+    # would drop a constant, reading 0.0 as the gradient of a NaN answer.
+    return y, nan_unless(ok, tangent)
 
 
 def _broadcast(p: ModelParams, lo, hi):
@@ -203,15 +214,22 @@ def find_boundary(
     Returns:
         :class:`ModelBoundary` ``(value, flag, crossings, stable_below, kind)``;
         ``value`` NaN with a non-zero :class:`~tetherjax.BoundaryFlag` wherever the
-        bracket holds no crossing, several, or leaves the domain.
+        bracket holds no crossing, several, or leaves the domain.  Where ``value`` is
+        NaN its derivatives are NaN too (every parameter, lo and hi, under grad,
+        jacfwd and jacrev), as for :func:`tetherjax.find_boundary`.
     """
     _check_name(model, name)
     if samples < 2:
         raise ValueError(f"samples = {samples} must be at least 2")
     p, lo, hi = _broadcast(p, lo, hi)
+    lo_in, hi_in = jnp.where(jnp.isfinite(lo), lo, 0.0), jnp.where(jnp.isfinite(hi), hi, 0.0)
     fixed, lo, hi = jax.lax.stop_gradient((p, lo, hi))
     raw = _solve_jit(model, name, fixed, lo, hi, samples=samples)
-    return raw._replace(value=_implicit_root(model, name, raw.kind, raw.value, p))
+    value = _implicit_root(model, name, raw.kind, raw.value, p)
+    # As the Note's path: lo and hi do not move a root inside the bracket, but a NaN
+    # answer has NaN derivatives in them too (and in every parameter).
+    value = value + nan_unless(raw.flag == BoundaryFlag.OK, 0.0 * (lo_in + hi_in))
+    return raw._replace(value=value)
 
 
 class ModelBoundaryCurve(NamedTuple):
