@@ -5,6 +5,7 @@ textbook models."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import tetherjax as tj
 from tetherjax._criticality.hopf import CriticalityFlag
@@ -51,3 +52,53 @@ def test_note_model_matches_the_fast_path():
     np.testing.assert_allclose(generic.omega, fast.omega, rtol=1e-8)
     np.testing.assert_allclose(generic.l1, fast.l1, rtol=1e-6)
     np.testing.assert_array_equal(generic.supercritical, fast.supercritical)
+
+
+def _fold_model(closed_form):
+    """x0' = a x0, x1' = -x1: a real root crosses zero at a = 0 (a fold, no Hopf pair)."""
+    kw = ({"equilibrium": lambda p: jnp.zeros(2)} if closed_form
+          else {"initial_guess": lambda p: jnp.full(2, 0.1)})  # fmt: skip
+    return tj.Model(name="fold", vector_field=lambda t, x, p: jnp.stack([p["a"] * x[0], -x[1]]),
+                    parameters={"a": -0.5}, **kw)  # fmt: skip
+
+
+@pytest.mark.parametrize("closed_form", [True, False], ids=["closed-form", "newton"])
+def test_criticality_at_a_fold_is_a_flag_not_an_exception(closed_form):
+    """Issue 27.7: the masked points were evaluated at the fold itself, where the
+    Newton steady state's implicit derivative is a singular linear solve that lineax
+    refuses by raising (JaxRuntimeError: CpuCallback error)."""
+    model = _fold_model(closed_form)
+    p = model.params()
+    for hi in (1.0, 1.3):  # a = 0 on the grid, and off it
+        c = model.criticality(p, "a", -1.0, hi)
+        assert int(c.flag) != int(CriticalityFlag.OK) and np.isnan(float(c.l1))
+        g = jax.grad(lambda q: model.criticality(q, "a", -1.0, hi).l1)(p)
+        assert np.isnan(float(g["a"]))
+    # Off the grid the solve finds the fold and says so.
+    assert int(model.criticality(p, "a", -1.0, 1.3).flag) == int(CriticalityFlag.NOT_HOPF)
+    if closed_form:
+        assert int(model.criticality(p, "a", -1.0, 1.0).flag) == int(CriticalityFlag.NOT_HOPF)
+
+
+def test_repeated_roots_accuracy_as_documented():
+    """The accuracy stated in tetherjax._spectrum.roots: an m-fold root moves by at most
+    ~ρ (κ eps)^{1/m}; the Hurwitz test decides stability without that error."""
+    from tetherjax._spectrum.roots import polynomial_roots
+
+    eps = np.finfo(float).eps
+    for m in (2, 3, 4):
+        coeffs = np.poly(-np.ones(m))  # (s + 1)^m, exact coefficients, ρ ~ m
+        err = np.abs(np.asarray(polynomial_roots(jnp.asarray(coeffs))) + 1.0).max()
+        assert err < 10 * m * eps ** (1.0 / m)
+        assert err > 1e-3 * eps ** (1.0 / m)  # genuinely that coarse: the bound is real
+    # A critically damped oscillator (double root -1): growth -1 + O(1e-8), stable.
+    crit = tj.Model(name="critical",
+                    vector_field=lambda t, x, p: jnp.stack([x[1], -x[0] - p["c"] * x[1]]),
+                    parameters={"c": 2.0}, equilibrium=lambda p: jnp.zeros(2))  # fmt: skip
+    assert abs(float(crit.growth_rate(crit.params())) + 1.0) < 10 * 2 * eps**0.5
+    assert bool(crit.is_stable(crit.params()))
+    # A double root at 0 (a Jordan block): marginal, never stable; growth ~1e-30 = 0.
+    jordan = tj.Model(name="jordan", vector_field=lambda t, x, p: jnp.stack([x[1], p["a"] * x[1]]),
+                      parameters={"a": 0.0}, equilibrium=lambda p: jnp.zeros(2))  # fmt: skip
+    assert not bool(jordan.is_stable(jordan.params()))
+    assert abs(float(jordan.growth_rate(jordan.params()))) < 1e-20

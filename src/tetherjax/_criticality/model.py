@@ -42,10 +42,13 @@ def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> C
     ok = (b.flag == 0) & (b.kind == int(BoundaryKind.HOPF))
     names = list(p.keys())
     leaves = {n: jnp.broadcast_to(jnp.asarray(p[n], dtype=jnp.float64), shape) for n in names}
-    # Double where: points without a Hopf boundary are evaluated at the first good
-    # point's parameters (or the given ones), then masked, so NaN never enters a solve.
-    value = jnp.where(ok, b.value, jnp.where(jnp.isfinite(b.value), b.value, 0.0))
-    flat = {n: v.reshape(-1) for n, v in leaves.items()}
+    # Double where: points without a Hopf boundary are evaluated at the model's default
+    # parameters (the engine's harmless point, as in its Newton solve), then masked, so
+    # that neither NaN nor a singular point (a fold: the steady state's implicit
+    # derivative would be a singular linear solve, which lineax refuses by raising)
+    # enters a solve.
+    value = jnp.where(ok, b.value, model.defaults[name])
+    flat = {n: jnp.where(ok, v, model.defaults[n]).reshape(-1) for n, v in leaves.items()}
 
     def one(values, v):
         args = p.replace(**values)

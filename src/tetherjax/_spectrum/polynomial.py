@@ -11,6 +11,10 @@ polynomials", 2011):
 error grows with the norm of matrix powers) its error is bounded by the Hessenberg
 entries.  n is static (unrolled); the engine targets n <= 8 but nothing here limits n.
 
+The coefficients are backward stable (those of a matrix within a few ulps of A, entrywise
+in the balanced form); what that means for repeated roots is in
+:mod:`tetherjax._spectrum.roots` (an m-fold root moves by ~ρ eps^{1/m}).
+
 For the stability tests the polynomial is also scaled to roots of order one,
 σ = s/ρ with ρ = max_k |a_k|^{1/k} (a positive factor per coefficient, so signs, the
 Hurwitz conditions and the zeros of the test functions are unchanged).

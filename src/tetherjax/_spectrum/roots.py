@@ -11,6 +11,19 @@ every point of a batch does the same work and the result does not depend on the
 batch), then Newton polishing steps.  Aberth's iteration converges cubically to simple
 roots; a multiple root is found to about eps^{1/m}, as by any method on the
 coefficients.
+
+**Accuracy near repeated roots.**  An m-fold root (or a cluster of m roots closer than
+about ρ eps^{1/m}, ρ the root scale of :func:`~tetherjax._spectrum.polynomial.
+root_scale`) is perturbed by ~ ρ (κ eps)^{1/m} by the rounding of the coefficients
+(κ of order one for well-scaled coefficients; eps = 2.2e-16): measured ~1e-8 ρ for a
+double root, ~1e-5 ρ for a triple and ~1e-4 ρ for a quadruple one ((s + 1)^m), the
+m copies split in the complex plane, so a real part within that distance of the axis
+has no significant sign.  (A root that is exactly 0 with exactly zero coefficients is
+returned as ~1e-30: a growth rate of that size is zero.)  ``growth_rate`` next to a
+repeated root therefore carries that error, and stability must be decided by the
+Hurwitz test on the coefficients (``Model.is_stable``), which needs no roots.  The
+derivative ds = -(∂P/∂a · da)/P'(s) grows like 1/P'(s) there, as the true derivative
+does (it is infinite at a multiple root).
 """
 
 from __future__ import annotations
