@@ -102,3 +102,41 @@ def test_repeated_roots_accuracy_as_documented():
                       parameters={"a": 0.0}, equilibrium=lambda p: jnp.zeros(2))  # fmt: skip
     assert not bool(jordan.is_stable(jordan.params()))
     assert abs(float(jordan.growth_rate(jordan.params()))) < 1e-20
+
+
+def test_degenerate_hopf_is_flagged_not_supercritical():
+    """Issue 25.9: van der Pol as x' = y, y' = μ(1 - x²)y - x has l1 ∝ μ, zero at its
+    Hopf point μ* = 0; the solve returns μ* ~ 1e-32 off the grid, and l1 ~ -1e-33 was
+    reported "supercritical, OK" with an amplitude coefficient of 2.4e16.  The error
+    bound (rounding of the sum, |dl1/dμ| times the boundary's tolerance) flags it; a
+    genuinely small l1 (the normal form with s = -1e-30: l1 = 2s/ω, no cancellation)
+    is not flagged, so the test is relative to the terms, not a fixed threshold."""
+    from .test_model_boundary import HOPF_NF, VAN_DER_POL
+
+    for lo in (-1.0, -0.7):  # μ* = 0 on the grid, and off it
+        c = VAN_DER_POL.criticality(VAN_DER_POL.params(), "mu", lo, 1.0)
+        assert int(c.flag) == int(CriticalityFlag.DEGENERATE)
+        assert np.isnan(float(c.l1)) and np.isnan(np.asarray(c.amplitude_coefficient)).all()
+        assert not bool(c.supercritical)
+        assert "flag=DEGENERATE" in repr(c)
+    weak = HOPF_NF.criticality(HOPF_NF.params(s=-1e-30), "mu", -0.7, 1.0)
+    assert int(weak.flag) == int(CriticalityFlag.OK)
+    np.testing.assert_allclose(float(weak.l1), -2e-30, rtol=1e-12)
+    assert repr(weak).endswith("flag=OK)")
+
+
+def test_l1_error_bound_is_rounding_sized_at_a_regular_point():
+    """At a regular Hopf point the bound is a few ulps of the terms, far below |l1|
+    (the Note's example and the Brusselator keep flag OK)."""
+    from tetherjax._criticality.lyapunov import hopf_coefficients
+
+    f = lambda x: jnp.stack([-x[1] - x[0] * (x[0] ** 2 + x[1] ** 2),  # noqa: E731
+                             x[0] - x[1] * (x[0] ** 2 + x[1] ** 2)])  # fmt: skip
+    h = hopf_coefficients(f, jnp.zeros(2))
+    np.testing.assert_allclose(float(h.l1), -2.0, rtol=1e-14)
+    assert 0 < float(h.l1_error) < 1e-13
+    c = tj.criticality(tj.Params.paper(), "lam", 1e-7, 1e-3)
+    assert int(c.flag) == 0 and "flag=OK" in repr(c)
+    b = BRUSSELATOR.find_boundary(BRUSSELATOR.params(a=jnp.array([1.0, 1.0])), "b",
+                                  jnp.array([0.1, 3.0]), 10.0)  # fmt: skip
+    assert "flag=['OK' 'NO_CROSSING']" in repr(b) and "kind=['HOPF' 'NONE']" in repr(b)

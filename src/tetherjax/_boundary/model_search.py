@@ -26,7 +26,9 @@ from .._model.parameters import ModelParams, pointwise
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
 from .._stability.hurwitz import model_point
-from .search import DEFAULT_SAMPLES, BoundaryFlag, _chandrupatla, _count_crossings, _Sample, boundary_flag
+from .search import (
+    DEFAULT_SAMPLES, BoundaryFlag, _chandrupatla, _count_crossings, _Sample, boundary_flag, results_repr,
+)
 
 
 class BoundaryKind(enum.IntEnum):
@@ -66,6 +68,9 @@ class ModelBoundary(NamedTuple):
     def kind_name(self):
         """"hopf", "fold" or "none" (scalar results only)."""
         return BoundaryKind(int(self.kind)).name.lower()
+
+    def __repr__(self) -> str:
+        return results_repr(self, {"flag": BoundaryFlag, "kind": BoundaryKind})
 
 
 def _check_name(model: Model, name: str) -> None:
@@ -241,6 +246,9 @@ class ModelBoundaryCurve(NamedTuple):
     flag: jax.Array
     stable_below: jax.Array
     kind: jax.Array
+
+    def __repr__(self) -> str:
+        return results_repr(self, {"flag": BoundaryFlag, "kind": BoundaryKind})
 
 
 def boundary_curve(

@@ -84,6 +84,26 @@ class BoundaryFlag(enum.IntEnum):
     where the stability does not change)."""
 
 
+def results_repr(result: Any, enums: dict[str, type[enum.IntEnum]]) -> str:
+    """``repr`` of a result NamedTuple with its code fields (``enums``: field name ->
+    IntEnum) shown by name: ``flag=NO_CROSSING``, or an array of names for a batch
+    (summarised as numpy does).  Inside a trace the codes are not known: plain repr."""
+    parts = []
+    for name, value in zip(result._fields, result):
+        text = None
+        if name in enums:
+            try:
+                codes = np.asarray(value)
+            except Exception:  # a tracer: no values to name
+                codes = None
+            if codes is not None and codes.dtype.kind in "iu":
+                members = {int(m): m.name for m in enums[name]}
+                named = np.vectorize(lambda c: members.get(int(c), str(int(c))), otypes=[object])
+                text = str(named(codes)) if codes.ndim else members.get(int(codes), str(int(codes)))
+        parts.append(f"{name}={repr(value) if text is None else text}")
+    return f"{type(result).__name__}({', '.join(parts)})"
+
+
 class Boundary(NamedTuple):
     """The result of a boundary solve, each field of the broadcast shape of the inputs.
 
@@ -109,6 +129,9 @@ class Boundary(NamedTuple):
     def ok(self) -> jax.Array:
         """True where a single crossing was found and solved."""
         return self.flag == BoundaryFlag.OK
+
+    def __repr__(self) -> str:
+        return results_repr(self, {"flag": BoundaryFlag})
 
 
 class BoundaryError(ValueError):
@@ -527,6 +550,9 @@ class BoundaryCurve(NamedTuple):
     y: jax.Array
     flag: jax.Array
     stable_below: jax.Array
+
+    def __repr__(self) -> str:
+        return results_repr(self, {"flag": BoundaryFlag})
 
 
 def boundary_curve(

@@ -29,7 +29,9 @@ class HopfPoint(NamedTuple):
         period: 2π/ω0.
         cycle_side: +1 where the cycle exists for α > α*, −1 below.
         supercritical: True where l1 < 0.
-        hopf: True where the point is a simple Hopf point.
+        hopf: True where the point is a simple Hopf point (l1 and the
+            transversality finite; either may be 0, where the cycle's fields are NaN).
+        l1_error: the rounding bound of l1 (:class:`~tetherjax.HopfCoefficients`).
     """
 
     l1: jax.Array
@@ -40,6 +42,7 @@ class HopfPoint(NamedTuple):
     cycle_side: jax.Array
     supercritical: jax.Array
     hopf: jax.Array
+    l1_error: jax.Array
 
 
 def with_field(args: Any, name: str, value: Any) -> Any:
@@ -87,7 +90,9 @@ def model_criticality(
     h = hopf_coefficients(lambda x: vector_field(0.0, x, a_star), x0, jac)
     mu1 = jnp.real(jnp.vdot(h.p, djac.astype(jnp.complex128) @ h.q))
     cyc = limit_cycle(h.l1, h.omega, mu1, h.q)
-    good = h.hopf & jnp.isfinite(cyc.period)
+    # A Hopf pair with finite data; l1 = 0 or μ' = 0 (degenerate, no cycle formula:
+    # the cycle's fields are NaN) is still reported, for the caller's flag.
+    good = h.hopf & jnp.isfinite(h.l1) & jnp.isfinite(mu1)
     nan = jnp.nan
     return HopfPoint(
         l1=jnp.where(good, h.l1, nan),
@@ -98,4 +103,5 @@ def model_criticality(
         cycle_side=cyc.side,
         supercritical=good & cyc.stable,
         hopf=good,
+        l1_error=jnp.where(good, h.l1_error, nan),
     )

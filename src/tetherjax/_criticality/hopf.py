@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._boundary.search import DEFAULT_SAMPLES, BoundaryFlag, find_boundary
+from .._boundary.search import DEFAULT_SAMPLES, BoundaryFlag, find_boundary, results_repr
 from .._equilibrium.steady_state import equilibrium
 from .._model.dynamics import vector_field
 from .._model.masking import nan_unless
@@ -50,7 +50,12 @@ class CriticalityFlag(enum.IntEnum):
     NOT_CONVERGED = 5
     NOT_HOPF = 6
     """The boundary point is not a simple Hopf pair (a real eigenvalue at zero, two
-    pairs on the axis, or l1 = 0 / transversality = 0 exactly)."""
+    pairs on the axis, or transversality = 0 exactly)."""
+    DEGENERATE = 7
+    """A degenerate Hopf point: l1 = 0 within its error bound (the rounding of the sum
+    that forms it, and for a model's boundary also the uncertainty of the boundary
+    value), so the onset is not decided at this order (a Bautin point, or a model
+    whose cubic terms vanish there)."""
 
 
 class Criticality(NamedTuple):
@@ -88,6 +93,9 @@ class Criticality(NamedTuple):
     def ok(self) -> jax.Array:
         return self.flag == CriticalityFlag.OK
 
+    def __repr__(self) -> str:
+        return results_repr(self, {"flag": CriticalityFlag})
+
 
 def steady_state(p: Params) -> jax.Array:
     """(X_s, Z_s, 0, 0) of Eqs. (10)-(13), shape p.shape + (4,)."""
@@ -116,6 +124,20 @@ def _point(values: jax.Array, index: int):
     return h, mu1
 
 
+def criticality_flag(base_flag, h, mu1, l1_error):
+    """(flag, good) of a criticality evaluation: the boundary's flag where it is not OK,
+    DEGENERATE where |l1| <= ``l1_error`` (its error bound), NOT_HOPF where the point is
+    not a simple Hopf pair or crosses without transversality (shared by the Note's
+    path and the generic one, :mod:`.model`)."""
+    ok = base_flag == 0
+    hopf = ok & h.hopf & jnp.isfinite(h.l1) & (mu1 != 0)
+    degenerate = hopf & ~(jnp.abs(h.l1) > l1_error)
+    good = hopf & ~degenerate
+    flag = jnp.where(degenerate, int(CriticalityFlag.DEGENERATE),
+                     jnp.where(ok & ~good, int(CriticalityFlag.NOT_HOPF), base_flag))
+    return flag.astype(jnp.int32), good
+
+
 @functools.partial(jax.jit, static_argnames=("index",))
 def _evaluate(p: Params, value: jax.Array, base_flag: jax.Array, index: int):
     shape = value.shape
@@ -131,8 +153,7 @@ def _evaluate(p: Params, value: jax.Array, base_flag: jax.Array, index: int):
     h = jax.tree.map(lambda v: v.reshape(shape + v.shape[1:]), h)
     mu1 = mu1.reshape(shape)
     cyc = limit_cycle(h.l1, h.omega, mu1, h.q)
-    good = ok & h.hopf & (h.l1 != 0) & (mu1 != 0) & jnp.isfinite(h.l1)
-    flag = jnp.where(ok & ~good, int(CriticalityFlag.NOT_HOPF), base_flag).astype(jnp.int32)
+    flag, good = criticality_flag(base_flag, h, mu1, h.l1_error)
     # NaN where there is no answer, in the value and in its derivatives (nan_unless):
     # a gradient of a NaN result is NaN, never a finite 0.
     m = lambda v: nan_unless(good, v, leaves)  # noqa: E731

@@ -69,6 +69,9 @@ class HopfCoefficients(NamedTuple):
             tolerance :data:`HOPF_RTOL`) and no other eigenvalue there; False for a
             fold (a real eigenvalue nearest the axis), a point off the axis, a
             degenerate point, or non-finite input.
+        l1_error: bound on the rounding error of ``l1`` from the sum that forms it
+            (:func:`l1_rounding_bound`), units 1/state²: where |l1| is below it the
+            sign of l1 is not significant (l1 = 0 within rounding: degenerate).
     """
 
     l1: jax.Array
@@ -78,6 +81,27 @@ class HopfCoefficients(NamedTuple):
     q: jax.Array
     p: jax.Array
     hopf: jax.Array
+    l1_error: jax.Array
+
+
+def l1_rounding_bound(p: jax.Array, terms: list[jax.Array], omega: jax.Array) -> jax.Array:
+    """An error bound on l1 = Re ½⟨p, Σ_k t_k⟩/ω0 from the magnitudes of what it sums.
+
+    Each term t_k (n,) (C(q,q,q̄), 2 B(q, A⁻¹B(q,q̄)), B(q̄, (2iω0 − A)⁻¹B(q,q))) is
+    added, multiplied by p̄_i and summed over i: in each real part of the result at most
+    N = 2n + 2 len(terms) roundings, so by the standard bound for sums and inner
+    products (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed.,
+    Sec. 3.1, γ_N = N u/(1 − N u), u = eps/2; ×√2 for a complex product, here taken
+    as 2) the computed c1 is within 2 γ_N · ½ Σ_i |p_i| Σ_k |t_k,i| of the exact sum
+    of the computed terms.  Cancellation is what this measures: at a degenerate Hopf
+    point the terms are O(1) and their sum is rounding noise.  (The terms' own errors,
+    of the same relative size for well-conditioned solves, are not included.)"""
+    n = p.shape[-1]
+    big_n = 2 * n + 2 * len(terms)
+    u = 0.5 * jnp.finfo(jnp.float64).eps
+    gamma = big_n * u / (1.0 - big_n * u)
+    mags = sum(jnp.abs(t) for t in terms)
+    return 2.0 * gamma * 0.5 * jnp.sum(jnp.abs(p) * mags) / jnp.abs(omega)
 
 
 def _d1(f, x, u):
@@ -222,6 +246,7 @@ def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = N
     inner = c_qqqbar - 2.0 * b_qr + b_qbar_g
     c1 = 0.5 * jnp.vdot(p, inner)
     l1 = jnp.real(c1) / omega
+    l1_error = l1_rounding_bound(p, [c_qqqbar, 2.0 * b_qr, b_qbar_g], omega)
     nan = jnp.nan
     cnan = jnp.complex128(nan)
     return HopfCoefficients(
@@ -232,6 +257,7 @@ def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = N
         q=jnp.where(hopf, q, cnan),
         p=jnp.where(hopf, p, cnan),
         hopf=hopf,
+        l1_error=jnp.where(hopf, jax.lax.stop_gradient(l1_error), nan),
     )
 
 

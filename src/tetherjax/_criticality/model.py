@@ -6,8 +6,10 @@ which reports whether it found a Hopf or a fold point and carries implicit-funct
 gradients); the first Lyapunov coefficient and the limit cycle come from
 :func:`tetherjax.model_criticality` at that value, point by point.  The result is the
 Note's :class:`~tetherjax.Criticality`, with the same flags: the boundary solve's 0-5,
-and ``NOT_HOPF`` where the crossing is a fold or not a simple Hopf pair.  Where there is
-no answer every float is NaN, its derivatives too.
+``NOT_HOPF`` where the crossing is a fold or not a simple Hopf pair, and ``DEGENERATE``
+where l1 = 0 within its error bound (the rounding of its sum, and |dl1/dα| times the
+boundary value's tolerance).  Where there is no answer every float is NaN, its
+derivatives too.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import jax.numpy as jnp
 from .._boundary.model_search import BoundaryKind
 from .._model.masking import nan_unless
 from .generic import model_criticality
-from .hopf import Criticality, CriticalityFlag
+from .hopf import Criticality, criticality_flag
 
 
 def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> Criticality:
@@ -52,14 +54,26 @@ def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> C
 
     def one(values, v):
         args = p.replace(**values)
-        point = model_criticality(
-            model.vector_field, lambda a: model.equilibrium(a).state, args, name, v)
-        return point
 
-    h = jax.vmap(one)(flat, value.reshape(-1))
+        def at(y):
+            return model_criticality(
+                model.vector_field, lambda a: model.equilibrium(a).state, args, name, y)
+
+        # dl1/dα* with the point: l1 is known only as well as α* is.
+        point, tangent = jax.jvp(at, (v,), (jnp.ones_like(v),))
+        return point, tangent.l1
+
+    h, dl1 = jax.vmap(one)(flat, value.reshape(-1))
     h = jax.tree.map(lambda v: v.reshape(shape + v.shape[1:]), h)
-    good = ok & h.hopf & jnp.isfinite(h.l1) & (h.l1 != 0)
-    flag = jnp.where((b.flag == 0) & ~good, int(CriticalityFlag.NOT_HOPF), b.flag).astype(jnp.int32)
+    # The error bound of l1: its rounding, and the boundary value's own uncertainty
+    # (the solve stops within 2 eps |α*| + eps 2⁻²⁰ |hi - lo|, tetherjax._boundary.search)
+    # times |dl1/dα|.  Van der Pol as x' = y, y' = μ(1 - x²)y - x has l1 ∝ -μ: 0 at
+    # μ* = 0, which the solve gives as ~1e-32, whence l1 ~ -1e-33 was reported "OK".
+    eps = jnp.finfo(jnp.float64).eps
+    width = jnp.abs(jnp.asarray(hi, jnp.float64) - jnp.asarray(lo, jnp.float64))
+    d_value = 2.0 * eps * jnp.abs(value) + eps * 2.0**-20 * width
+    error = h.l1_error + jnp.abs(jax.lax.stop_gradient(dl1.reshape(shape))) * d_value
+    flag, good = criticality_flag(b.flag, h._replace(hopf=ok & h.hopf), h.transversality, error)
     inputs = list(leaves.values())
     m = lambda x: nan_unless(good, x, inputs, b.value)  # noqa: E731
     return Criticality(
