@@ -238,6 +238,13 @@ def test_batch_flags_and_loop():
     assert np.all(np.isnan(np.asarray(c.l1)[3:])) and not np.any(np.asarray(c.supercritical)[3:])
     for k in range(3):
         one = tj.criticality(tj.Params.paper(ea_m=float(ea[k])), "lam", 1e-8, 1e-3)
-        np.testing.assert_allclose(float(c.l1[k]), float(one.l1), rtol=1e-12)
+        # The batched and the single evaluation round differently (other vector paths,
+        # another CPU): they agree within the sum of their error bounds, which grow with
+        # the cancellation in l1's sum (x1.8e2 at EA/m = 2, x2.5e4 at 100), not to a
+        # fixed number of digits.
+        bound = float(c.l1_error[k]) + float(one.l1_error)
+        assert 0 < bound < 1e-6 * abs(float(one.l1))  # l1 significant to 6+ digits
+        assert abs(float(c.l1[k]) - float(one.l1)) <= bound, (k, float(c.l1[k]), float(one.l1), bound)
+    assert np.all(np.isnan(np.asarray(c.l1_error)[3:]))
     # The sign changes along EA/m at the Note's drag (a Bautin point between 2 and 20).
     assert bool(c.supercritical[0]) and not bool(c.supercritical[1])

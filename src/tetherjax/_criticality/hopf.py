@@ -76,6 +76,12 @@ class Criticality(NamedTuple):
             unstable side: benign onset); False where subcritical or ``flag`` not OK.
         stable_below: as ``find_boundary``.
         flag: int32 :class:`CriticalityFlag`.
+        l1_error: a bound on the error of ``l1`` (its unit): the rounding of the sum
+            that forms it (Higham's γ_N times the magnitudes summed, so it grows with
+            their cancellation) and, for a model's boundary, the boundary value's own
+            tolerance times |dl1/dy|.  Two evaluations of l1 at one point (batched or
+            not, any CPU) agree within the sum of their bounds; where |l1| is below
+            it the flag is DEGENERATE.  NaN where ``flag`` is not OK or DEGENERATE.
     """
 
     value: jax.Array
@@ -88,6 +94,7 @@ class Criticality(NamedTuple):
     supercritical: jax.Array
     stable_below: jax.Array
     flag: jax.Array
+    l1_error: jax.Array
 
     @property
     def ok(self) -> jax.Array:
@@ -169,7 +176,14 @@ def _evaluate(p: Params, value: jax.Array, base_flag: jax.Array, index: int):
         supercritical=good & (h.l1 < 0),
         stable_below=jnp.zeros(shape, bool),
         flag=flag,
+        l1_error=l1_error_where_hopf(flag, h.l1_error),
     )
+
+
+def l1_error_where_hopf(flag: jax.Array, error: jax.Array) -> jax.Array:
+    """The l1 error bound where a Hopf point was evaluated (OK or DEGENERATE), else NaN."""
+    hopf = (flag == CriticalityFlag.OK) | (flag == CriticalityFlag.DEGENERATE)
+    return jnp.where(hopf, jax.lax.stop_gradient(error), jnp.nan)
 
 
 def criticality_at(p: Params, name: str, flag: Any = None) -> Criticality:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from .._boundary.model_search import BoundaryKind
 from .._model.masking import nan_unless
 from .generic import model_criticality
-from .hopf import Criticality, criticality_flag
+from .hopf import Criticality, l1_error_where_hopf, criticality_flag
 
 
 def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> Criticality:
@@ -88,4 +88,5 @@ def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> C
         supercritical=good & (h.l1 < 0),
         stable_below=b.stable_below & good,
         flag=flag,
+        l1_error=l1_error_where_hopf(flag, error),
     )
