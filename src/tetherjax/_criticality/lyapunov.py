@@ -48,6 +48,9 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._numerics.linear_solve import solve
+from .._spectrum.eigenvectors import eig
+
 HOPF_RTOL = 1e-6
 """A pair ±iω0 counts as on the imaginary axis where |Re λ| <= HOPF_RTOL |λ|; another
 eigenvalue within HOPF_RTOL · max|λ| of the axis makes the point degenerate."""
@@ -112,7 +115,7 @@ def _bordered(m: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
     top = jnp.concatenate([m, b[:, None]], axis=1)
     bottom = jnp.concatenate([jnp.conj(c), jnp.zeros((1,), m.dtype)])[None, :]
     rhs = jnp.zeros((n + 1,), m.dtype).at[n].set(1.0)
-    return jnp.linalg.solve(jnp.concatenate([top, bottom], axis=0), rhs)[:n]
+    return solve(jnp.concatenate([top, bottom], axis=0), rhs)[:n]
 
 
 def _safe_matrix(n: int) -> jax.Array:
@@ -131,8 +134,7 @@ def critical_pair(a: jax.Array):
     n = a.shape[-1]
     finite = jnp.all(jnp.isfinite(a))
     a = jnp.where(finite, a, _safe_matrix(n))
-    w, v = jnp.linalg.eig(a)
-    u = jnp.linalg.inv(v)  # rows: left eigenvectors, uᵀ A = λ uᵀ
+    w, v, u = eig(a)  # rows of u: left eigenvectors, uᵀ A = λ uᵀ
     scale = jnp.max(jnp.abs(w))
     upper = jnp.imag(w) > HOPF_RTOL * scale
     dist = jnp.where(upper, jnp.abs(jnp.real(w)), jnp.inf)
@@ -207,8 +209,8 @@ def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = N
     b_aa, b_bb, b_ab = b1[0], b1[1], b1[2]
     h11 = b_aa + b_bb  # B(q, q̄), real
     h20 = _cplx(b_aa - b_bb, 2.0 * b_ab)  # B(q, q)
-    r = jnp.linalg.solve(a, h11)  # A⁻¹ B(q, q̄), real
-    g = jnp.linalg.solve(2j * omega.astype(jnp.complex128) * eye - ac, h20)
+    r = solve(a, h11)  # A⁻¹ B(q, q̄), real
+    g = solve(2j * omega.astype(jnp.complex128) * eye - ac, h20)
     gr, gi = jnp.real(g), jnp.imag(g)
     b2 = _stacked_bilinear(fx, x0, jnp.stack([qa, qb, qa, qb, qa, qb]),
                            jnp.stack([r, r, gr, gi, gi, gr]))

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .._model.parameters import ModelParams, pointwise
+from .._numerics.linear_solve import solve
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
@@ -85,7 +86,7 @@ def _newton(model: Model, p: ModelParams, x0: jax.Array) -> tuple[jax.Array, jax
     xs, ps = jax.lax.stop_gradient((x, p))
     f = model.vector_field(0.0, xs, ps)
     jac = jax.jacfwd(lambda y: model.vector_field(0.0, y, ps))(xs)
-    step = jnp.linalg.solve(jac, f) / scale
+    step = solve(jac, f) / scale
     small = jnp.all(jnp.isfinite(step)) & (jnp.max(jnp.abs(step)) < VALID_STEP)
     ok = (sol.result == optx.RESULTS.successful) & small & jnp.all(jnp.isfinite(x))
     return x, ok

@@ -29,6 +29,7 @@ import numpy as np
 
 from .._linearisation.jacobian import jacobian_point
 from .._model.parameters import ModelParams, pointwise
+from .._numerics.linear_solve import det
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
@@ -108,7 +109,7 @@ def minors_polynomial(a: jax.Array) -> jax.Array:
     for k in range(1, n + 1):
         subsets = np.array(list(itertools.combinations(range(n), k)))
         minors = a[subsets[:, :, None], subsets[:, None, :]]  # (C(n, k), k, k)
-        coeffs.append((-1.0) ** k * jnp.sum(jnp.linalg.det(minors)))
+        coeffs.append((-1.0) ** k * jnp.sum(det(minors)))
     return jnp.stack(coeffs)
 
 

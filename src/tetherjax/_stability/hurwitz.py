@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .._model.parameters import ModelParams, pointwise
+from .._numerics.linear_solve import det
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
@@ -56,7 +57,7 @@ def hurwitz_determinants(coeffs: jax.Array) -> jax.Array:
     def one(c):
         h = hurwitz_matrix(c)
         n = h.shape[0]
-        return jnp.stack([jnp.linalg.det(h[:k, :k]) for k in range(1, n + 1)])
+        return jnp.stack([det(h[:k, :k]) for k in range(1, n + 1)])
 
     return jnp.vectorize(one, signature="(k)->(n)")(coeffs)
 
@@ -68,7 +69,7 @@ def delta_n_minus_1(coeffs: jax.Array) -> jax.Array:
         n = c.shape[0] - 1
         if n == 1:
             return jnp.ones(())
-        return jnp.linalg.det(hurwitz_matrix(c)[: n - 1, : n - 1])
+        return det(hurwitz_matrix(c)[: n - 1, : n - 1])
 
     return jnp.vectorize(one, signature="(k)->()")(coeffs)
 
