@@ -16,6 +16,10 @@ Trials:
   disk     a real 1-MiB tmpfs (needs root; skipped otherwise): NetCDF output and a
            store that do not fit; one line + exit 2, nothing at the final name; the
            store resumes to identical once the disk is grown
+  hangs    the programs of issue 27.15 that deadlocked in jaxlib's batched LAPACK
+           (a 1000 x 100 criticality map, a 1e6-point reel is_stable, a 1e3-point reel
+           boundary search), each in a fresh process under a 600 s watchdog
+           ("identical" counts the runs that ended)
 Every comparison is of every file of the store, byte for byte (the lock file is
 never left behind either).
 """
@@ -211,6 +215,50 @@ class Campaign:
             mnt.rmdir()
 
 
+HANG_CASES = {
+    # issue 27.15: programs that blocked for ever at 0 % CPU in jaxlib's batched LAPACK
+    # kernels (two independent calls on the 2-thread pool) before they were LAPACK-free.
+    "criticality 1000x100": (
+        "p = tj.Params.paper(ea_m=jnp.geomspace(0.5, 200.0, 1000)[:, None], "
+        "rho_cds_m=jnp.geomspace(1e-10, 1.5e-8, 100)[None, :])\n"
+        "out = tj.criticality(p, 'lam', 1e-8, 1e-2)"
+    ),
+    "reel is_stable 1e6": (
+        "p = tj.models.reel.params(lam=jnp.geomspace(1e-6, 1e-3, 1_000_000), k_v=1.0)\n"
+        "out = tj.models.reel.is_stable(p)"
+    ),
+    "reel find_boundary 1e3": (
+        "p = tj.models.reel.params(lam=jnp.geomspace(1e-6, 1e-3, 1000))\n"
+        "out = tj.models.reel.find_boundary(p, 'k_v', 1.0, 1000.0).value"
+    ),
+}
+
+
+def hang_watchdog(repeats: int = 2, timeout: float = 600.0) -> list[bool]:
+    """Each of HANG_CASES in a fresh process, evaluated ``repeats`` times, under a
+    ``timeout`` watchdog: True where it ended (a hang is a timeout at ~0 % CPU)."""
+    oks = []
+    for name, body in HANG_CASES.items():
+        code = (
+            "import time, jax, jax.numpy as jnp\njax.config.update('jax_enable_x64', True)\n"
+            "import tetherjax as tj\n"
+            f"for _ in range({repeats}):\n    t = time.perf_counter()\n"
+            + "".join(f"    {line}\n" for line in body.splitlines())
+            + "    jax.block_until_ready(out)\n    print(f'{time.perf_counter() - t:.1f}')\n"
+        )
+        start = time.monotonic()
+        try:
+            done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                  timeout=timeout, env=dict(os.environ, TETHERJAX_CACHE_DIR="off"))
+            ok = done.returncode == 0
+            detail = f"runs {', '.join(done.stdout.split())} s" if ok else done.stderr.strip()[-300:]
+        except subprocess.TimeoutExpired:
+            ok, detail = False, f"no end within {timeout:.0f} s (hang)"
+        print(f"hang watchdog: {name}: {'ended' if ok else 'FAILED'} in {time.monotonic() - start:.0f} s; {detail}")
+        oks.append(ok)
+    return oks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=12)
@@ -218,7 +266,7 @@ def main() -> None:
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--only", default="kill,term,writers,damage,disk",
+    ap.add_argument("--only", default="kill,term,writers,damage,disk,hangs",
                     help="comma-separated kinds of trial to run")
     args = ap.parse_args()
     only = set(args.only.split(","))
@@ -238,6 +286,8 @@ def main() -> None:
             c.damage()
         if "disk" in only:
             c.disk()
+        if "hangs" in only:
+            c.results["hangs"] = hang_watchdog()
         print("\nkind      trials  identical")
         for kind, oks in c.results.items():
             print(f"{kind:8s} {len(oks):7d} {sum(oks):10d}")

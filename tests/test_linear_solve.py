@@ -75,8 +75,10 @@ def test_singular_matrices():
 def test_eig_gives_eigenpairs(n):
     a = jnp.asarray(RNG.normal(size=(4, n, n)))
     w, v, u = eig(a)
-    ref = np.sort_complex(np.linalg.eigvals(np.asarray(a)), )
-    np.testing.assert_allclose(np.sort_complex(np.asarray(w)), ref, rtol=1e-9, atol=1e-11)
+    ref = np.linalg.eigvals(np.asarray(a))
+    gap = np.abs(np.asarray(w)[:, :, None] - ref[:, None, :])
+    assert np.max(np.min(gap, axis=1)) < 1e-9 and np.max(np.min(gap, axis=2)) < 1e-9
+    a = a.astype(jnp.complex128)
     av = jnp.einsum("bij,bjk->bik", a, v)
     np.testing.assert_allclose(av, v * w[:, None, :], atol=1e-9)
     ua = jnp.einsum("bij,bjk->bik", u, a)
