@@ -118,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for a supervised child
     _enable_compilation_cache()
     previous = _handle_sigterm()
     try:

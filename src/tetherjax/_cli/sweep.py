@@ -72,6 +72,18 @@ def register(subparsers) -> None:
         ),
     )
     parser.add_argument(
+        "--distributed-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help=(
+            "with --distributed: seconds to wait for the other processes to join, and "
+            "for a silent peer before it counts as lost (default 120, or "
+            "$TETHERJAX_DISTRIBUTED_TIMEOUT); a missing or lost peer ends this process "
+            "with one line, and the store resumes"
+        ),
+    )
+    parser.add_argument(
         "--dry-run",
         action="store_true",
         help=(
@@ -94,11 +106,16 @@ def run(args: argparse.Namespace) -> int:
         raise SweepFileError("the sweep file FILE.toml is missing (or use --schema)")
 
     if args.distributed:
-        from .._sweep.sharding import initialize_distributed
+        import os
+
+        from .._sweep.sharding import CHILD_ENV, distributed_timeout, initialize_distributed, supervise
 
         if args.store is None:
             raise SweepFileError("--distributed needs --store PATH.zarr on a shared file system")
-        initialize_distributed()
+        timeout = distributed_timeout(args.distributed_timeout)
+        if os.environ.get(CHILD_ENV) != "1":  # JAX aborts on a lost peer: run it in a child
+            return supervise("sweep", args.argv, args.store, timeout)
+        initialize_distributed(timeout)
     if args.dry_run:
         from .._sweep.store import dry_run
 

@@ -62,11 +62,27 @@ def process_info() -> tuple[int, int]:
     return jax.process_index(), jax.process_count()
 
 
-def initialize_distributed() -> tuple[int, int]:
+DEFAULT_DISTRIBUTED_TIMEOUT_S = 120.0
+"""How long (s) a process of a multi-host run waits for the others to join, and how
+long a peer may be silent before it counts as lost (``--distributed-timeout``)."""
+
+SHUTDOWN_TIMEOUT_S = 7 * 24 * 3600
+"""How long a process that has finished its share waits at JAX's final barrier."""
+
+TIMEOUT_ENV = "TETHERJAX_DISTRIBUTED_TIMEOUT"
+CHILD_ENV = "TETHERJAX_DISTRIBUTED_CHILD"
+
+
+def initialize_distributed(timeout: float | None = None) -> tuple[int, int]:
     """Join a multi-host run: ``jax.distributed.initialize()`` with its arguments from
     the environment (SLURM and other cluster schedulers are detected by JAX itself;
     otherwise set ``JAX_COORDINATOR_ADDRESS=host:port``, ``JAX_NUM_PROCESSES`` and
-    ``JAX_PROCESS_ID``).  Returns ``(process index, process count)``."""
+    ``JAX_PROCESS_ID``).  ``timeout`` (s; default ``$TETHERJAX_DISTRIBUTED_TIMEOUT`` or
+    120) bounds the wait for the other processes and the silence of a peer before it
+    counts as lost.  Returns ``(process index, process count)``.
+
+    JAX ends the process with SIGABRT (and a C++ stack dump) when a peer is missing or
+    lost; :func:`supervise` runs the command in a child and turns that into one line."""
     kwargs: dict[str, Any] = {}
     if "JAX_COORDINATOR_ADDRESS" in os.environ:
         kwargs["coordinator_address"] = os.environ["JAX_COORDINATOR_ADDRESS"]
@@ -76,6 +92,12 @@ def initialize_distributed() -> tuple[int, int]:
                 kwargs[key] = int(os.environ[env])
             except ValueError:
                 raise ValueError(f"{env} = {os.environ[env]!r} must be an integer") from None
+    seconds = max(1, int(round(distributed_timeout(timeout))))
+    kwargs["initialization_timeout"] = seconds
+    kwargs["heartbeat_timeout_seconds"] = seconds
+    # The processes end at different times (their shares differ); a peer lost while
+    # one waits at the final barrier is caught by the heartbeats, not by this.
+    kwargs["shutdown_timeout_seconds"] = SHUTDOWN_TIMEOUT_S
     try:
         jax.distributed.initialize(**kwargs)
     except (RuntimeError, ValueError) as exc:
@@ -84,6 +106,86 @@ def initialize_distributed() -> tuple[int, int]:
             "JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID"
         ) from None
     return process_info()
+
+
+def distributed_timeout(timeout: float | None = None) -> float:
+    """The multi-host timeout in seconds: ``timeout``, else ``$TETHERJAX_DISTRIBUTED_TIMEOUT``,
+    else :data:`DEFAULT_DISTRIBUTED_TIMEOUT_S`; a positive finite number."""
+    if timeout is None:
+        text = os.environ.get(TIMEOUT_ENV)
+        if text is None:
+            return DEFAULT_DISTRIBUTED_TIMEOUT_S
+        try:
+            timeout = float(text)
+        except ValueError:
+            raise ValueError(f"{TIMEOUT_ENV} = {text!r} must be a number of seconds") from None
+    if not (0 < timeout < float("inf")):
+        raise ValueError(f"the distributed timeout = {timeout!r} s must be a positive number of seconds")
+    return float(timeout)
+
+
+_JAX_FATAL = "JAX distributed service detected fatal errors"
+_NOT_JOINED = ("RegisterTask", "Wait_for_all_tasks_to_register", "cluster registration failed")
+
+
+def _is_cxx_dump(line: str) -> bool:
+    """Lines of an absl fatal log and its stack dump (not the command's own output)."""
+    stripped = line.lstrip()
+    return (
+        stripped.startswith(("*** Check failure", "@ 0x", "@     0x", "RPC: /xla."))
+        or (len(line) > 5 and line[0] in "FEWI" and line[1:5].isdigit() and " " in line[:30])
+    )
+
+
+def supervise(command: str, argv: Sequence[str], store: str, timeout: float | None = None) -> int:
+    """Run ``tetherjax ARGV`` (a ``--distributed`` command) in a child process and end
+    it with ONE line when JAX aborts it: a peer that never joined (within the timeout)
+    or a peer lost during the run (its heartbeats stopped).  The child's own output
+    passes through; the C++ log and stack dump of JAX's abort do not.  SIGTERM and
+    SIGINT are passed on to the child.  Returns the exit status: the child's, or 1
+    for a lost or missing peer (the store keeps every finished block and resumes)."""
+    import signal
+    import subprocess
+    import sys
+
+    seconds = distributed_timeout(timeout)
+    env = dict(os.environ, **{CHILD_ENV: "1", TIMEOUT_ENV: repr(seconds)})
+    child = subprocess.Popen(
+        [sys.executable, "-m", "tetherjax", *argv], env=env, stderr=subprocess.PIPE, text=True,
+        errors="replace",
+    )  # fmt: skip
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        previous[sig] = signal.signal(sig, lambda s, _f: child.send_signal(s))
+    fatal, not_joined, in_log = False, False, False
+    try:
+        assert child.stderr is not None
+        for line in child.stderr:
+            fatal = fatal or _JAX_FATAL in line
+            not_joined = not_joined or any(mark in line for mark in _NOT_JOINED)
+            # JAX's C++ log messages run over several lines: hold everything from
+            # one up to the command's own next line ("tetherjax ...").
+            in_log = (in_log or _is_cxx_dump(line)) and not line.startswith("tetherjax")
+            if not in_log and not fatal:
+                sys.stderr.write(line)
+                sys.stderr.flush()
+        code = child.wait()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if code >= 0 or not (fatal or code == -signal.SIGABRT):
+        return code if code >= 0 else 128 - code
+    address = os.environ.get("JAX_COORDINATOR_ADDRESS", "the coordinator")
+    if not_joined:
+        what = (f"the other processes of the multi-host run did not join within {seconds:g} s "
+                f"(coordinator {address}, JAX_NUM_PROCESSES={os.environ.get('JAX_NUM_PROCESSES', '?')}); "
+                "start every process, or raise --distributed-timeout")
+    else:
+        what = (f"a peer process of the multi-host run was lost (silent for {seconds:g} s, or its "
+                f"coordinator {address} ended), so this process stopped too; the blocks already "
+                f"in {store} are kept: run the same command on every process to resume")
+    print(f"tetherjax {command}: error: {what}", file=sys.stderr)
+    return 1
 
 
 def mesh(devices: tuple[Any, ...]) -> Mesh:
