@@ -20,6 +20,9 @@ Trials:
            (a 1000 x 100 criticality map, a 1e6-point reel is_stable, a 1e3-point reel
            boundary search), each in a fresh process under a 600 s watchdog
            ("identical" counts the runs that ended)
+  peers    two --distributed processes on 127.0.0.1, one SIGKILLed at a random
+           moment: the other ends with one line (exit 1), both resume the store to
+           complete; and a rank started alone times out with one line
 Every comparison is of every file of the store, byte for byte (the lock file is
 never left behind either).
 """
@@ -259,6 +262,80 @@ def hang_watchdog(repeats: int = 2, timeout: float = 600.0) -> list[bool]:
     return oks
 
 
+def _rank(work: Path, toml: Path, rank: int, port: int, timeout: float) -> subprocess.Popen:
+    env = dict(os.environ, JAX_PLATFORMS="cpu", TETHERJAX_CACHE_DIR="off", MPLBACKEND="Agg",
+               JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}", JAX_NUM_PROCESSES="2",
+               JAX_PROCESS_ID=str(rank), XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    args = ["sweep", str(toml), "--distributed", "--distributed-timeout", f"{timeout:g}",
+            "--store", str(work / "mh.zarr"), "--chunk-size", "5000", "-o", str(work / f"out{rank}")]
+    return subprocess.Popen([sys.executable, "-m", "tetherjax", *args], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def peer_death(trials: int = 4, timeout: float = 10.0, seed: int = 27) -> list[bool]:
+    """Issue 27.12 on 127.0.0.1: two processes of a ``--distributed`` store sweep; one
+    (with its supervised child) gets SIGKILL at a random moment after both joined.  A
+    trial passes when the survivor ends with exit 1 and ONE line within ``timeout`` +
+    60 s and the same command on both processes then completes the store.  One more
+    trial starts a rank alone: one line within ``timeout`` + 60 s."""
+    from tetherjax._sweep.store import store_status
+
+    rng = random.Random(seed)
+    oks = []
+    toml_text = TOML.replace("num = 280", "num = 1400")
+    for trial in range(trials):
+        with tempfile.TemporaryDirectory(prefix="tj-peers-") as tmp:
+            work = Path(tmp)
+            toml = work / "mh.toml"
+            toml.write_text(toml_text)
+            port = _free_port()
+            ranks = [_rank(work, toml, r, port, timeout) for r in (0, 1)]
+            while not (work / "mh.zarr" / "valid").exists() and ranks[0].poll() is None:
+                time.sleep(0.1)
+            time.sleep(rng.uniform(0.0, 4.0))
+            victim = rng.choice((0, 1))
+            os.killpg(ranks[victim].pid, signal.SIGKILL)
+            ranks[victim].communicate()
+            killed = time.monotonic()
+            survivor = ranks[1 - victim]
+            try:
+                _, err = survivor.communicate(timeout=timeout + 60)
+            except subprocess.TimeoutExpired:
+                os.killpg(survivor.pid, signal.SIGKILL)
+                _, err = survivor.communicate()
+            waited = time.monotonic() - killed
+            lines = [line for line in err.splitlines() if line.strip()]
+            one_line = survivor.returncode == 1 and len(lines) == 1 and "peer process" in err
+            port = _free_port()
+            again = [_rank(work, toml, r, port, 120.0) for r in (0, 1)]
+            resumed = all(c.communicate(timeout=900) is not None and c.returncode == 0 for c in again)
+            complete = resumed and store_status(work / "mh.zarr").complete
+            ok = one_line and complete
+            print(f"peer death {trial + 1}: rank {victim} killed; survivor exit {survivor.returncode} "
+                  f"after {waited:.1f} s, {len(lines)} line(s); resumed to complete: {complete}")
+            oks.append(ok)
+    with tempfile.TemporaryDirectory(prefix="tj-alone-") as tmp:
+        work = Path(tmp)
+        (work / "mh.toml").write_text(toml_text)
+        start = time.monotonic()
+        alone = _rank(work, work / "mh.toml", 0, _free_port(), timeout)
+        _, err = alone.communicate(timeout=timeout + 300)
+        lines = [line for line in err.splitlines() if line.strip()]
+        ok = alone.returncode == 1 and len(lines) == 1 and "did not join" in err
+        print(f"rank alone: exit {alone.returncode} after {time.monotonic() - start:.1f} s "
+              f"(start-up included), {len(lines)} line(s)")
+        oks.append(ok)
+    return oks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=12)
@@ -266,7 +343,7 @@ def main() -> None:
     ap.add_argument("--writers", type=int, default=4)
     ap.add_argument("--damage", type=int, default=14)
     ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument("--only", default="kill,term,writers,damage,disk,hangs",
+    ap.add_argument("--only", default="kill,term,writers,damage,disk,hangs,peers",
                     help="comma-separated kinds of trial to run")
     args = ap.parse_args()
     only = set(args.only.split(","))
@@ -288,6 +365,8 @@ def main() -> None:
             c.disk()
         if "hangs" in only:
             c.results["hangs"] = hang_watchdog()
+        if "peers" in only:
+            c.results["peers"] = peer_death()
         print("\nkind      trials  identical")
         for kind, oks in c.results.items():
             print(f"{kind:8s} {len(oks):7d} {sum(oks):10d}")
