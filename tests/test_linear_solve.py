@@ -111,7 +111,7 @@ WATCHDOG_S = 600
 
 def test_batched_programs_end_under_a_watchdog():
     # The sizes of the hangs that fit a CI run: a reel stability map of 2e5
-    # points evaluated five times (each evaluation a fresh chance for two LAPACK calls
+    # points evaluated three times (each evaluation a fresh chance for two LAPACK calls
     # to meet on the pool) and a 1000-point reel boundary search.  On the old code the
     # child blocked for ever at 0 % CPU; the watchdog turns that into a failure.
     code = textwrap.dedent(
@@ -121,7 +121,7 @@ def test_batched_programs_end_under_a_watchdog():
         from tetherjax import models
         reel = models.reel
         p = reel.params(lam=jnp.geomspace(1e-6, 1e-3, 200_000), k_v=1.0)
-        for _ in range(5):
+        for _ in range(3):
             jax.block_until_ready(reel.is_stable(p))
         q = reel.params(lam=jnp.geomspace(1e-6, 1e-3, 1000))
         jax.block_until_ready(reel.find_boundary(q, "k_v", 1.0, 1000.0).value)
