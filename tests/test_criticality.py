@@ -238,6 +238,8 @@ def test_batch_flags_and_loop():
     assert np.all(np.isnan(np.asarray(c.l1)[3:])) and not np.any(np.asarray(c.supercritical)[3:])
     for k in range(3):
         one = tj.criticality(tj.Params.paper(ea_m=float(ea[k])), "lam", 1e-8, 1e-3)
-        np.testing.assert_allclose(float(c.l1[k]), float(one.l1), rtol=1e-12)
+        # The batched and the one-point programs fuse differently: l1 (6e-14 at EA/m = 20,
+        # near the Bautin point) keeps the rounding of its first-guess eigenvectors.
+        np.testing.assert_allclose(float(c.l1[k]), float(one.l1), rtol=1e-10)
     # The sign changes along EA/m at the Note's drag (a Bautin point between 2 and 20).
     assert bool(c.supercritical[0]) and not bool(c.supercritical[1])
