@@ -169,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # for a supervised child
         command = args.command
         _enable_compilation_cache()
         return _run(args)
