@@ -37,6 +37,9 @@ Trials:
            store names around NAME_MAX; signal-write: SIGINT/SIGTERM during the
            NetCDF write.  Each must be a clear refusal (exit status, one line) or a
            correct run, with every file outside the output untouched.
+  extremes (issue 27.4) 3 x 200,000 points over the whole valid domain of the Note's
+           groups: the risk verdict equals is_stable sample by sample, λ* is finite
+           wherever it exists, nothing finite where there is no steady state
   hangs    the programs of issue 27.15 that deadlocked in jaxlib's batched LAPACK
            (a 1000 x 100 criticality map, a 1e6-point reel is_stable, a 1e3-point reel
            boundary search), each in a fresh process under a 600 s watchdog
@@ -678,6 +681,49 @@ HANG_CASES = {
 }
 
 
+def extreme_values(n: int = 200_000, seeds: int = 3, seed: int = 11) -> list[bool]:
+    """Issue 27 item 4: points drawn log-uniformly over the whole valid domain of the
+    Note's groups (tests/domain.py's extreme_params: EA/m up to 1.7e308 N/kg, drag and
+    λ down to 1e-290 of their scales, edges included).  A trial counts as identical
+    when, sample by sample, the risk verdict is is_stable's, the steady state is the
+    equilibrium's, λ* is finite wherever a stable λ-interval exists (and NaN
+    elsewhere), and no kernel returns a finite number where valid is False.  Also the
+    issue's own example: P(unstable) of stiff tethers (EA/m ~ U(1e298, 4e299))."""
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import tetherjax as tj
+    from tests.domain import extreme_params
+    from tetherjax._risk.problem import verdict
+
+    oks = []
+    print(f"\nextreme values: {seeds} draws of {n:,} points over the whole valid domain")
+    for s in range(seeds):
+        p = extreme_params(np.random.default_rng(seed + s), n)
+        v = verdict(p)
+        valid = np.asarray(tj.equilibrium(p).valid)
+        stable = np.asarray(tj.is_stable(p))
+        lam_star = np.asarray(tj.lambda_crit(p))
+        has = np.asarray(tj.stability_interval(p).nonempty) & valid
+        wrong_verdict = int(np.sum(np.asarray(v.unstable) != ~stable))
+        wrong_steady = int(np.sum(np.asarray(v.steady) != valid))
+        missing = int(np.sum(~np.isfinite(lam_star[has])))
+        invented = int(np.sum(np.isfinite(lam_star[~valid])) + np.sum(np.isfinite(np.asarray(tj.growth_rate(p))[~valid])))
+        ok = wrong_verdict == wrong_steady == missing == invented == 0
+        oks.append(ok)
+        print(f"  draw {s}: verdict != is_stable {wrong_verdict}, steady != valid {wrong_steady}, "
+              f"λ* missing where it exists {missing}, finite where no steady state {invented}"
+              f"  -> {'identical' if ok else 'FAILED'}", flush=True)
+    r = tj.risk({"ea_m": tj.Uniform(1e298, 4e299)}, {"rho_cds_m": 2e-9, "lam": 1.5e-5}, samples=5000)
+    every = bool(np.all(np.asarray(tj.is_stable(tj.Params.paper(ea_m=np.geomspace(1e298, 4e299, 64),
+                                                                  rho_cds_m=2e-9, lam=1.5e-5)))))
+    ok = r.probability == 0.0 and r.no_steady_state == 0.0 and every
+    oks.append(ok)
+    print(f"  stiff tethers, EA/m ~ U(1e298, 4e299): P = {r.probability:g}, no steady state "
+          f"{r.no_steady_state:g}, is_stable everywhere {every} -> {'identical' if ok else 'FAILED'}")
+    return oks
+
+
 def hang_watchdog(repeats: int = 2, timeout: float = 600.0) -> list[bool]:
     """Each of HANG_CASES in a fresh process, evaluated ``repeats`` times, under a
     ``timeout`` watchdog: True where it ended (a hang is a timeout at ~0 % CPU)."""
@@ -787,7 +833,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--outputs", type=int, default=6,
                     help="trials of each output attack (signal-write: half as many)")
-    ap.add_argument("--only", default="kill,term,writers,damage,metadata,disk,files,outputs,hangs,peers",
+    ap.add_argument("--only", default="kill,term,writers,damage,metadata,disk,files,outputs,extremes,hangs,peers",
                     help="comma-separated kinds of trial to run ('outputs': every output "
                     f"attack, or some of {', '.join(OUTPUT_ATTACKS)})")
     args = ap.parse_args()
@@ -815,6 +861,8 @@ def main() -> None:
             c.metadata()
         if "disk" in only:
             c.disk()
+        if "extremes" in only:
+            c.results["extremes"] = extreme_values()
         if "hangs" in only:
             c.results["hangs"] = hang_watchdog()
         if "peers" in only:
