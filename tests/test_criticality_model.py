@@ -122,7 +122,7 @@ def test_degenerate_hopf_is_flagged_not_supercritical():
     weak = HOPF_NF.criticality(HOPF_NF.params(s=-1e-30), "mu", -0.7, 1.0)
     assert int(weak.flag) == int(CriticalityFlag.OK)
     np.testing.assert_allclose(float(weak.l1), -2e-30, rtol=1e-12)
-    assert repr(weak).endswith("flag=OK)")
+    assert "flag=OK," in repr(weak)
 
 
 def test_l1_error_bound_is_rounding_sized_at_a_regular_point():

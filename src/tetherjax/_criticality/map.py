@@ -12,7 +12,7 @@ import numpy as np
 
 from .._model.params import FIELDS, Params
 from .._stability.routh_hurwitz import lambda_crit
-from .hopf import Criticality, criticality_at
+from .hopf import Criticality, CriticalityFlag, criticality_at
 
 
 def on_lambda_boundary(p: Params) -> Criticality:
@@ -65,8 +65,11 @@ def _bautin_kernel(p: Params, index: jax.Array, lo: jax.Array, hi: jax.Array):
 
     def one(q, a, b):
         def fn(t, _):
-            # l1 is ~1e-13 1/m² here: scaled to order one for the tolerances.
-            return on_lambda_boundary(_with_field(q, index, jnp.exp(t))).l1 / 1e-13
+            # l1 is ~1e-13 1/m² here: scaled to order one for the tolerances.  Where it
+            # is zero within its error bound (flag DEGENERATE, l1 NaN) it is a root.
+            c = on_lambda_boundary(_with_field(q, index, jnp.exp(t)))
+            l1 = jnp.where(c.flag == CriticalityFlag.DEGENERATE, 0.0, c.l1)
+            return l1 / 1e-13
 
         solver = optx.Bisection(rtol=1e-12, atol=1e-12)
         sol = optx.root_find(fn, solver, 0.5 * (jnp.log(a) + jnp.log(b)), None,
