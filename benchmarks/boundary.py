@@ -109,6 +109,46 @@ def run_one(field: str, n: int, repeats: int, check: int) -> dict:
     return row
 
 
+def side_by_side(field: str, n: int, repeats: int) -> None:
+    """One run: find_boundary with gradients beside growth_rate on the same points, and
+    (for λ) beside the bracketed solve that the closed form replaced."""
+    from tetherjax._boundary import search
+
+    (lo, hi), _ = SETUPS[field]
+    p = make_batch(field, n, seed=n)
+
+    def timed(fn, *args):
+        compiled = jax.jit(fn).lower(*args).compile()
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(*args))
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    def bracketed(q):
+        def total(q):
+            qb, lob, hib = search._broadcast_inputs(q, lo, hi)
+            fixed = jax.lax.stop_gradient(qb)
+            index = search._field_index(field)
+            raw = search._solve(fixed, index, lob, hib, search.DEFAULT_SAMPLES)
+            value = search._implicit_root(index, raw.value, qb)
+            return jnp.sum(jnp.where(raw.flag == 0, value, 0.0))
+
+        return jax.grad(total)(q)
+
+    t_growth = timed(tj.growth_rate, p)
+    t_new = timed(lambda q: solve_with_gradient(field, lo, hi)(q)[1], p)
+    print(f"\nside by side, {field}, {n} points, load average {os.getloadavg()}:")
+    print(f"  growth_rate                      {t_growth:8.4f} s  {n / t_growth:10.3g} points/s")
+    print(f"  find_boundary + all gradients    {t_new:8.4f} s  {n / t_new:10.3g} solves/s"
+          f"  ({t_new / t_growth:.2f}x growth_rate)")  # fmt: skip
+    if field == "lam":
+        t_old = timed(bracketed, p)
+        print(f"  bracketed solve + gradients      {t_old:8.4f} s  {n / t_old:10.3g} solves/s"
+              f"  (the closed form: {t_old / t_new:.0f}x faster)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -116,7 +156,13 @@ def main() -> None:
                         choices=sorted(SETUPS))  # fmt: skip
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--check", type=int, default=30, help="points checked vs LAPACK")
+    parser.add_argument("--side-by-side", type=int, default=0, metavar="N",
+                        help="only time find_boundary beside growth_rate at N points")  # fmt: skip
     args = parser.parse_args()
+    if args.side_by_side:
+        for field in args.fields:
+            side_by_side(field, args.side_by_side, args.repeats)
+        return
 
     machine = platform.processor() or platform.machine()
     print(f"tetherjax {tj.__version__}, jax {jax.__version__}, backend "

@@ -154,6 +154,39 @@ def test_lambda_boundary_equals_closed_form_over_a_batch():
     assert bool(jnp.all(result.stable_below))
 
 
+def test_lambda_closed_form_agrees_with_the_bracketed_solve():
+    # find_boundary in λ counts the ends of the stable λ-interval in closed form; the
+    # bracketed solve (grid count + Chandrupatla on Δ3) that it replaced must give the
+    # same flags, crossings and sides and the same value to a few ulps, on random
+    # points of the whole domain (near its edges too) and random, bad or reversed
+    # brackets.
+    from tetherjax._boundary import search
+    from .domain import random_params
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    p = jax.tree.map(
+        lambda a, b: np.concatenate([a, b]),
+        random_params(rng, n // 2), random_params(rng, n // 2, near_edge=True),
+    )  # fmt: skip
+    lo = np.where(rng.random(n) < 0.3, 0.0, 10 ** rng.uniform(-8, -3, n))
+    hi = lo + 10 ** rng.uniform(-7, -1, n)
+    lo[:30], hi[:30] = -1e-5, 1e-3  # λ < 0: invalid
+    lo[30:60], hi[30:60] = 1e-3, 1e-4  # reversed
+    lo[60:90] = np.nan
+    new = tj.find_boundary(p, "lam", lo, hi)
+    q, lo_b, hi_b = search._broadcast_inputs(p, lo, hi)
+    old = search._solve_jit(q, search._field_index("lam"), lo_b, hi_b, samples=33)
+    np.testing.assert_array_equal(np.asarray(new.flag), np.asarray(old.flag))
+    good = np.asarray(new.flag) != BoundaryFlag.INVALID_INPUT  # (a count of nothing there)
+    np.testing.assert_array_equal(np.asarray(new.crossings)[good], np.asarray(old.crossings)[good])
+    np.testing.assert_array_equal(np.asarray(new.stable_below), np.asarray(old.stable_below))
+    ok = np.asarray(new.ok)
+    assert 0.2 < ok.mean() < 0.9  # both kinds of outcome are exercised
+    np.testing.assert_allclose(np.asarray(new.value)[ok], np.asarray(old.value)[ok], rtol=1e-14)
+    assert np.isnan(np.asarray(new.value)[~ok]).all()
+
+
 def test_design_search_agrees_with_find_boundary():
     for name, values, lo, hi in CASES:
         p = params(values)

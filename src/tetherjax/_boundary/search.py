@@ -28,6 +28,10 @@ of the batch:
    itself to the root, so second derivatives (``jax.hessian``) follow as well; they
    are correct but slow to compile (about a minute on a loaded 2-core machine).
 
+In λ none of this is needed: Δ3 is a quadratic in λ, the stable λ form one interval
+whose ends are known in closed form, and :func:`find_boundary` counts the ends inside
+[lo, hi] exactly (same flags, the value differentiated as the closed form it is).
+
 The grid is the limit of what the count can see: two crossings inside one grid cell
 cancel, so a fold of the boundary narrower than a cell reads as NO_CROSSING (or, beside
 a third crossing elsewhere, as a single one).  Whatever the count, a value returned
@@ -45,11 +49,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._equilibrium.steady_state import inputs_valid
+from .._equilibrium.steady_state import inputs_valid, lam_in_range
 from .._model.masking import nan_unless
+from .._numerics.fusion import materialised
 from .._model.params import FIELDS, UNITS, Params, ParameterError, check_physical
 from .._spectrum.quartic import dimensionless_polynomial
-from .._stability.routh_hurwitz import boundary_function, is_stable, lambda_form, stable_in_lambda
+from .._stability.routh_hurwitz import (
+    boundary_function,
+    interval_parts,
+    is_stable,
+    lambda_form,
+    stable_in_lambda,
+)
 
 DEFAULT_SAMPLES = 33
 """Points of the grid on which :func:`find_boundary` counts the crossings of the
@@ -394,6 +405,59 @@ def _solve(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
 
 
 
+class _Count(NamedTuple):
+    """What :func:`boundary_flag` reads of a crossing count."""
+
+    count: jax.Array
+    bad_input: jax.Array
+    no_steady_state: jax.Array
+
+
+def _lambda_solve(p: Params, lo: jax.Array, hi: jax.Array) -> Boundary:
+    """:func:`find_boundary` in λ, in closed form, without derivatives.
+
+    Δ3 is a quadratic in λ (the :class:`~tetherjax._stability.routh_hurwitz.LambdaForm`),
+    so the system is stable on one open interval of λ
+    (:func:`~tetherjax._stability.routh_hurwitz.interval_parts`) and the crossings in
+    [lo, hi] are the ends of that interval that lie there — counted exactly, with no
+    grid, so two crossings are never missed.  The flags are those of the bracketed
+    solve; a crossing that is not a zero of Δ3 (an end set by a0 = 0 or a1 = 0) is
+    NOT_CONVERGED, as the solve on Δ3 reports it."""
+    bracket_ok = jnp.isfinite(lo) & jnp.isfinite(hi) & (lo < hi)
+    inputs_ok = inputs_valid(p.replace(lam=jnp.zeros_like(p.lam))) & lam_in_range(lo) & lam_in_range(hi)
+    form = lambda_form(p)
+    # Computed once for its several consumers (tetherjax._numerics.fusion).
+    parts = type(interval_parts(form))(*(materialised(x) for x in interval_parts(form)))
+    valid = form.valid
+    open_ = parts.ok & (parts.hi > jnp.maximum(parts.lo, 0.0))
+    # Stable for lo_s < λ < hi_s (and λ >= 0): an end is crossed where it lies in
+    # [lo, hi] on the side from which the stable side can be reached.
+    lower = open_ & (lo <= parts.lo) & (parts.lo < hi)
+    upper = open_ & (lo < parts.hi) & (parts.hi <= hi)
+    count = lower.astype(jnp.int32) + upper.astype(jnp.int32)
+    value = jnp.where(upper, parts.hi, parts.lo)
+    on_delta3 = jnp.where(upper, parts.hi == parts.delta3_hi, parts.lo == parts.delta3_lo)
+    scan = _Count(count, ~inputs_ok, inputs_ok & ~valid)
+    flag = boundary_flag(bracket_ok, scan, on_delta3 & jnp.isfinite(value))
+    ok = flag == BoundaryFlag.OK
+    return Boundary(
+        value=jnp.where(ok, value, jnp.nan),
+        flag=flag,
+        crossings=jnp.where(bracket_ok, count, 0),
+        stable_below=ok & upper,
+    )
+
+
+def _lambda_boundary(p: Params, lo: jax.Array, hi: jax.Array) -> Boundary:
+    """:func:`_lambda_solve` with its value differentiable: the closed form is
+    differentiated as it stands (any order, every field), NaN derivatives where the
+    value is NaN, in every field and in lo and hi."""
+    raw = _lambda_solve(p, lo, hi)
+    ok = raw.flag == BoundaryFlag.OK
+    safe = jax.lax.stop_gradient(jnp.where(ok, raw.value, 0.0))
+    return raw._replace(value=nan_unless(ok, jnp.where(ok, raw.value, safe), p, lo, hi))
+
+
 def boundary_flag(bracket_ok: jax.Array, scan: Any, converged: jax.Array) -> jax.Array:
     """The int32 :class:`BoundaryFlag` of a boundary solve, the first failure that
     applies: a bad bracket or input, no steady state on the sampling grid, no change of
@@ -412,6 +476,7 @@ def boundary_flag(bracket_ok: jax.Array, scan: Any, converged: jax.Array) -> jax
 # attached by a small separately compiled function.
 _solve_jit = jax.jit(_solve, static_argnames=("samples",))
 _implicit_root_jit = jax.jit(_implicit_root)
+_lambda_boundary_jit = jax.jit(_lambda_boundary)
 
 
 def find_boundary(
@@ -427,8 +492,11 @@ def find_boundary(
     change, implicit-function-theorem derivatives) is described in the module
     docstring of ``tetherjax._boundary.search``.
 
-    For ``name = "lam"`` the answer is the exact critical gradient λ* of
-    :func:`~tetherjax.lambda_crit` (closed form), which it agrees with to round-off.
+    For ``name = "lam"`` nothing is sampled or iterated: Δ3 is quadratic in λ, so
+    the stable λ form one interval whose ends are known in closed form (those of
+    :func:`~tetherjax.stability_interval`; the upper one is
+    :func:`~tetherjax.lambda_crit`); ``crossings`` counts the ends inside [lo, hi]
+    exactly and ``samples`` is not used.
 
     Args:
         p: parameters; the field ``name`` of ``p`` is ignored (it only takes part in
@@ -462,6 +530,8 @@ def find_boundary(
     if samples < 2:
         raise ValueError(f"samples = {samples} must be at least 2")
     p, lo, hi = _broadcast_inputs(p, lo, hi)
+    if name == "lam":
+        return _lambda_boundary_jit(p, lo, hi)
     lo_in, hi_in = jnp.where(jnp.isfinite(lo), lo, 0.0), jnp.where(jnp.isfinite(hi), hi, 0.0)
     fixed, lo, hi = jax.lax.stop_gradient((p, lo, hi))
     raw = _solve_jit(fixed, index, lo, hi, samples=samples)
@@ -508,6 +578,7 @@ def boundary_value(
                             f"hi = {hi!r} {unit}")  # fmt: skip
     result = jax.device_get(find_boundary(p, name, lo, hi, samples=samples))
     flag = BoundaryFlag(int(result.flag))
+    seen = "exact in λ, closed form" if name == "lam" else f"on {samples} samples"
     if flag == BoundaryFlag.OK:
         return float(result.value)
     if flag == BoundaryFlag.NO_CROSSING:
@@ -515,12 +586,12 @@ def boundary_value(
         state = "stable" if stable else "unstable"
         raise BoundaryError(
             f"no stability boundary for {where}: the system is {state} throughout "
-            f"({samples} samples); widen the bracket"
+            f"({seen}); widen the bracket"
         )
     if flag == BoundaryFlag.SEVERAL_CROSSINGS:
         raise BoundaryError(
             f"{int(result.crossings)} crossings of the stability boundary for {where} "
-            f"(on {samples} samples): the boundary folds back; narrow the bracket to "
+            f"({seen}): the boundary folds back; narrow the bracket to "
             "hold exactly one"
         )
     if flag == BoundaryFlag.INVALID_INPUT:

@@ -206,24 +206,43 @@ def _quadratic_roots_real(a, b, c):
     return jnp.minimum(r1, r2), jnp.maximum(r1, r2), real
 
 
-def interval_from_form(form: LambdaForm) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(lo, hi, ok) of the stable λ-interval from a :class:`LambdaForm` (the form's
-    shape; lo, hi finite but meaningless where ``ok`` is False): Δ3(λ) > 0 between the
-    two real roots of the quadratic, a0 > 0 above -α0/β0, a1 > 0 below -α1/β1, and
-    λ >= 0.  :func:`stability_interval` masks it; the risk estimators use it directly
-    on the form they already have."""
+class IntervalParts(NamedTuple):
+    """The pieces of the stable λ-interval before it is clipped to λ >= 0 (1/m):
+    ``lo`` = max(lower root of Δ3, -α0/β0), ``hi`` = min(upper root of Δ3, -α1/β1),
+    the two roots of Δ3 themselves, and ``ok``: a steady state, real roots, A < 0 and
+    a3 > 0 (λ-values finite but meaningless where ``ok`` is False)."""
+
+    lo: jax.Array
+    hi: jax.Array
+    delta3_lo: jax.Array
+    delta3_hi: jax.Array
+    ok: jax.Array
+
+
+def interval_parts(form: LambdaForm) -> IntervalParts:
+    """:class:`IntervalParts` of a :class:`LambdaForm`: Δ3(λ) > 0 between the two
+    real roots of the quadratic, a0 > 0 above -α0/β0, a1 > 0 below -α1/β1."""
     lo, hi, real = _quadratic_roots_real(form.A, form.B, form.C)
     # The roots are in t = scale λ (exact power of two, see LambdaForm).
     inv_scale = 1.0 / form.scale
-    lo, hi = lo * inv_scale, hi * inv_scale
+    d3_lo, d3_hi = lo * inv_scale, hi * inv_scale
     # a0 > 0 and a1 > 0 as bounds on λ (β0 > 0 and β1 < 0 for a trailing subsatellite).
     beta0 = jnp.where(form.beta0 == 0, 1.0, form.beta0)
     beta1 = jnp.where(form.beta1 == 0, -1.0, form.beta1)
-    lo = jnp.maximum(lo, jnp.where(form.beta0 > 0, -form.alpha0 / beta0, -jnp.inf))
-    hi = jnp.minimum(hi, jnp.where(form.beta1 < 0, -form.alpha1 / beta1, jnp.inf))
-    lo = jnp.maximum(lo, 0.0)
-    ok = form.valid & real & (form.A < 0) & (form.a3 > 0) & (hi > lo)
-    return lo, hi, ok
+    lo = jnp.maximum(d3_lo, jnp.where(form.beta0 > 0, -form.alpha0 / beta0, -jnp.inf))
+    hi = jnp.minimum(d3_hi, jnp.where(form.beta1 < 0, -form.alpha1 / beta1, jnp.inf))
+    ok = form.valid & real & (form.A < 0) & (form.a3 > 0)
+    return IntervalParts(lo, hi, d3_lo, d3_hi, ok)
+
+
+def interval_from_form(form: LambdaForm) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(lo, hi, ok) of the stable λ-interval from a :class:`LambdaForm` (the form's
+    shape; lo, hi finite but meaningless where ``ok`` is False): the
+    :func:`interval_parts` clipped to λ >= 0.  :func:`stability_interval` masks it;
+    the risk estimators use it directly on the form they already have."""
+    parts = interval_parts(form)
+    lo = jnp.maximum(parts.lo, 0.0)
+    return lo, parts.hi, parts.ok & (parts.hi > lo)
 
 
 @jax.jit
