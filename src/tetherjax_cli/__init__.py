@@ -4,6 +4,9 @@ imports the ``tetherjax`` package (and, with it, JAX, a second or two).
 * SIGTERM from the very first instruction: one arriving while the package and JAX
   load ends the process with one line and status 143 (nothing has been written then);
   ``tetherjax._cli.main.main`` installs its own handler as soon as it runs.
+* The command line is parsed first (:mod:`tetherjax_cli.parser` imports neither the
+  package nor JAX): ``--help`` and an argument error answer in a fraction of a second,
+  not after the seconds that loading JAX takes.
 * XLA's own C++ log lines (``TF_CPP_MIN_LOG_LEVEL``, read when XLA first logs) stay
   off the user's terminal: messages such as "Very slow compile?" or "Algebraic
   simplifier is likely stuck" are for XLA's developers.  ``--verbose`` anywhere on
@@ -35,11 +38,15 @@ def quiet_xla(argv: list[str]) -> None:
 
 
 def main() -> int:
-    """The console script: SIGTERM handled and XLA quiet before anything loads, then
-    ``tetherjax._cli.main.main`` on the command line (``--verbose`` removed)."""
+    """The console script: SIGTERM handled and XLA quiet before anything loads, the
+    command line parsed (``--verbose`` removed; a bad one exits 2 here), then
+    ``tetherjax._cli.main.main`` runs the command."""
     signal.signal(signal.SIGTERM, _terminated_while_starting)
     quiet_xla(sys.argv[1:])
     sys.argv = [a for a in sys.argv if a != "--verbose"]
+    from .parser import build_parser
+
+    parsed = build_parser().parse_args(sys.argv[1:])
     from tetherjax._cli.main import main as run
 
-    return run()
+    return run(parsed=parsed)

@@ -7,55 +7,8 @@ import argparse
 import json
 import math
 
-from .main import CLIError, add_param_args
-
-_DESCRIPTION = """\
-Solve for the value of one parameter (--solve-for) at which the system crosses the
-exact stability boundary inside [--lo, --hi], all other parameters from their flags
-(default: the Note's example), and print it with its derivative with respect to each
-other parameter.  The flag of the parameter solved for is ignored.  Exit status 2, with
-a one-line message, where the bracket holds no crossing, several, or leaves the domain
-where a steady state exists.
-"""
-
-_EXAMPLE = """\
-example: the smallest EA/m that keeps the Note's 115 km case stable
-  tetherjax boundary --solve-for ea_m --lo 1 --hi 1e4
-"""
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    from .._boundary.search import DEFAULT_SAMPLES
-    from .._model.params import FIELDS
-
-    parser = subparsers.add_parser(
-        "boundary",
-        help="exact stability boundary in one parameter, with its gradient",
-        description=_DESCRIPTION,
-        epilog=_EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument(
-        "--solve-for", required=True, choices=FIELDS, metavar="NAME",
-        help=f"the parameter to solve for, one of: {', '.join(FIELDS)}",
-    )  # fmt: skip
-    parser.add_argument("--lo", type=float, required=True, metavar="A",
-                        help="lower end of the bracket (unit of NAME)")  # fmt: skip
-    parser.add_argument("--hi", type=float, required=True, metavar="B",
-                        help="upper end of the bracket (unit of NAME)")  # fmt: skip
-    parser.add_argument(
-        "--samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
-        help=f"grid points on which crossings are counted (default {DEFAULT_SAMPLES}, "
-        "at most 1,000,000)",
-    )  # fmt: skip
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_param_args(parser)
-    parser.set_defaults(func=run)
-
-
-def _unit_ratio(num: str, den: str) -> str:
-    return f"({num})/({den})"
-
+from .._output.units import unit_ratio
+from .main import CLIError
 
 MAX_SAMPLES = 10**6
 """Most ``--samples`` the command takes (a second or two); more is refused at once
@@ -116,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
             "stable_side": side,
             "params": others,
             "gradient": gradient,
-            "gradient_units": {f: _unit_ratio(unit, UNITS[f]) for f in gradient},
+            "gradient_units": {f: unit_ratio(unit, UNITS[f]) for f in gradient},
             "elasticity": elasticity,
             "l1": l1,
             "supercritical": supercritical,
@@ -151,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {'field':<12} {'value':>12} {title:>{width}}  {'unit':<22} d ln/d ln")
     for f, g in gradient.items():
         print(
-            f"  {f:<12} {others[f]:>12.6g} {g:>{width}.9g}  {_unit_ratio(unit, UNITS[f]):<22} "
+            f"  {f:<12} {others[f]:>12.6g} {g:>{width}.9g}  {unit_ratio(unit, UNITS[f]):<22} "
             f"{elasticity[f]:.6g}"
         )
     return 0

@@ -9,45 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from .main import CLIError, add_param_args
-
-_DESCRIPTION = """\
-Map the first Lyapunov coefficient l1 of the Hopf bifurcation on the exact stability
-boundary λ* over a grid of ρ_s C_D S/m (x) and EA/m (y), other parameters from their
-flags; l1 < 0 (supercritical): just past λ* the swing saturates on a small stable cycle;
-l1 > 0 (subcritical): it runs away.  Bautin points (l1 = 0) are solved between grid
-rows.  Writes DIR/criticality.nc and DIR/criticality.png.  With --point, print the
-criticality at the parameters given instead (no files).
-"""
-
-
-def _range(text: str) -> tuple[float, float, int]:
-    try:
-        lo, hi, n = text.split(":")
-        out = float(lo), float(hi), int(n)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LO:HI:N, got {text!r}") from None
-    if not (0 < out[0] < out[1] and math.isfinite(out[1]) and out[2] >= 2):
-        raise argparse.ArgumentTypeError(f"need LO:HI:N with 0 < LO < HI finite and N >= 2, got {text!r}")
-    return out
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "criticality", help="sub- or supercritical onset past λ*: l1 map and Bautin points",
-        description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
-    )  # fmt: skip
-    parser.add_argument("--rho-range", type=_range, default=(1e-10, 1.5e-8, 48), metavar="LO:HI:N",
-                        help="ρ_s C_D S/m axis, geometric (1/m; default 1e-10:1.5e-8:48)")
-    parser.add_argument("--ea-range", type=_range, default=(0.5, 200.0, 48), metavar="LO:HI:N",
-                        help="EA/m axis, geometric (N/kg; default 0.5:200:48)")
-    parser.add_argument("-o", "--output", default="results", metavar="DIR", help="output folder")
-    parser.add_argument("--point", action="store_true", help="one point, the parameters of the flags")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
-    add_param_args(parser, skip=("lam",))
-    parser.set_defaults(func=run)
-
+from .main import CLIError
 
 def _point(args) -> int:
     from .._criticality.map import on_lambda_boundary
@@ -73,7 +35,7 @@ def _point(args) -> int:
         return 0
     kind = "supercritical (benign)" if out["supercritical"] else "subcritical (dangerous)"
     print(f"Hopf point at λ* = {lam:.6e} 1/m: l1 = {out['l1']:.4e} 1/m², {kind}")
-    print(f"  ω0 = {out['omega']:.6e} rad/s (period {out['period_s']:.1f} s), d Re s/dλ = {out['transversality']:.4e}")
+    print(f"  ω0 = {out['omega']:.6e} rad/s (period {out['period_s']:.1f} s), d Re s/dλ = {out['transversality']:.4e} m/s")
     what = "stable cycle past" if out["supercritical"] else "UNSTABLE cycle below"
     print(f"  {what} λ*: amplitude x ≈ {k[0]:.4g} m · sqrt|δ|, z ≈ {k[1]:.4g} m · sqrt|δ|, δ = (λ − λ*)/λ*")
     return 0

@@ -8,35 +8,8 @@ import argparse
 import json
 import math
 
+from .._output.units import unit_ratio, with_unit
 from .main import CLIError
-
-_EXAMPLE = """\
-example: the smallest reel damping gain that stabilises the Note's unstable case
-  tetherjax model-boundary --model tetherjax.models:reel --solve-for k_v --lo 1 --hi 1000 --set lam=1.5e-4
-"""
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "model-boundary",
-        help="stability boundary of a user's tetherjax.Model in one parameter, with its gradient",
-        description=__doc__.split("\n\n")[0].replace("``", ""),
-        epilog=_EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--model", required=True, metavar="MODULE:ATTR",
-                        help="the model, e.g. tetherjax.models:reel or mypackage.models:lorenz")  # fmt: skip
-    parser.add_argument("--solve-for", required=True, metavar="NAME", help="the parameter to solve for")
-    parser.add_argument("--lo", type=float, required=True, metavar="A", help="lower end of the bracket")
-    parser.add_argument("--hi", type=float, required=True, metavar="B", help="upper end of the bracket")
-    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="another parameter's value (repeatable; default: the model's)")  # fmt: skip
-    parser.add_argument("--samples", type=int, default=33, metavar="N",
-                        help="grid points on which crossings are counted (default 33)")  # fmt: skip
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
-    parser.set_defaults(func=run)
-
 
 def run(args: argparse.Namespace) -> int:
     import jax
@@ -70,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
         result = jax.device_get(model.find_boundary(p, name, lo, hi, samples=args.samples))
     flag = BoundaryFlag(int(result.flag))
     if flag != BoundaryFlag.OK:
-        raise CLIError(f"no usable boundary for {name} in [{lo:g}, {hi:g}] {model.units[name]}: "
+        raise CLIError(f"no usable boundary for {name} in "
+                       f"{with_unit(f'[{lo:g}, {hi:g}]', model.units[name])}: "
                        f"{flag.name.lower().replace('_', ' ')} ({int(result.crossings)} crossings seen)")  # fmt: skip
     value = float(result.value)
     with progress.stage(f"the gradient of {name}* (implicit function theorem; compiling first)"):
@@ -83,9 +57,12 @@ def run(args: argparse.Namespace) -> int:
                           "kind": result.kind_name, "stable_side": side, "params": others,
                           "gradient": gradient}, indent=2))  # fmt: skip
         return 0
-    print(f"{model.name}: stability boundary in {name}, searched in [{lo:g}, {hi:g}] {model.units[name]}")
-    print(f"  {name}* = {value:.12g} {model.units[name]}   ({result.kind_name}; stable {side})")
+    unit = model.units[name]
+    print(f"{model.name}: stability boundary in {name}, searched in "
+          + with_unit(f"[{lo:g}, {hi:g}]", unit))
+    print(f"  {name}* = {with_unit(f'{value:.12g}', unit)}   ({result.kind_name}; stable {side})")
     print(f"gradient of {name}* by the implicit function theorem:")
     for n, g in gradient.items():
-        print(f"  {n:<12} {others[n]:>12.6g}  d {name}*/d {n} = {g:.9g}")
+        print(f"  {n:<12} {with_unit(f'{others[n]:.6g}', model.units[n]):>16}  "
+              f"d {name}*/d {n} = {with_unit(f'{g:.9g}', unit_ratio(unit, model.units[n]))}")
     return 0

@@ -8,32 +8,6 @@ import math
 from pathlib import Path
 
 
-def register(sub) -> None:
-    from .main import add_param_args
-
-    paper = sub.add_parser(
-        "paper",
-        help="reproduce the Note's numeric example, Table 1 and Fig. 2",
-        description="Print the Note's steady state, Eq. (21), the exact λ* and Table 1 "
-        "beside the printed values, and write Fig. 2 as a PNG.",
-    )
-    paper.add_argument("-o", "--output", dest="out", default="results", metavar="DIR",
-                       help="folder for the PNG (default results/; an existing PNG is replaced)")
-    paper.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
-    paper.add_argument("--json", action="store_true", help="print the comparison as JSON")
-    paper.set_defaults(func=run_paper)
-
-    point = sub.add_parser(
-        "point",
-        help="steady state, eigenvalues, growth rate and stability at one point",
-        description="Evaluate one parameter point: steady state, eigenvalues, growth "
-        "rate, exact stability, exact λ* and the Note's Eq. (21).",
-    )
-    add_param_args(point)
-    point.add_argument("--json", action="store_true", help="print JSON instead of text")
-    point.set_defaults(func=run_point)
-
-
 def json_safe(obj):
     """Replace NaN and infinities by None so that the output is valid JSON."""
     if isinstance(obj, dict):
@@ -130,7 +104,9 @@ def run_point(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_safe(result), indent=2))
         return 0
-    print("Parameters: " + ", ".join(f"{k} = {v:g}" for k, v in result["params"].items()))
+    from .._model.params import UNITS
+
+    print("Parameters: " + ", ".join(f"{k} = {v:g} {UNITS[k]}" for k, v in result["params"].items()))
     s = result["steady_state"]
     print(f"Steady state: X_s = {s['X']:.6g} m, Z_s = {s['Z']:.6g} m, l_s = {s['l']:.7g} m, "
           f"T_s/m = {s['tension_m']:.6g} N/kg, ε = {s['strain']:.6g}")

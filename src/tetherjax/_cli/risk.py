@@ -5,40 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-_DESCRIPTION = """\
-Run a risk file (TOML; its format: tetherjax risk --schema): sample the uncertain inputs, classify
-every sample by the exact Routh-Hurwitz test, and print P(unstable) with its interval
-(Monte Carlo: Wilson, or Clopper-Pearson with interval = "clopper-pearson"), the
-stability margin λ*/λ and, with a [design] table, the smallest design input whose
-upper bound of P(unstable) meets the target.  Writes
-OUT/NAME.nc and PNGs (margin histogram; P against the design input).  Exit status 2,
-with a one-line message, on a bad file or non-physical input.
-"""
-
-_EXAMPLE = """\
-example: the Note's tether with an uncertain density gradient
-  tetherjax risk risks/paper-lambda-lognormal.toml
-"""
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "risk", help="probability of instability under uncertainty, and design",
-        description=_DESCRIPTION, epilog=_EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("file", metavar="FILE.toml", nargs="?", help="risk file")
-    parser.add_argument("--schema", action="store_true",
-                        help="print the risk-file schema (Markdown) and exit")
-    parser.add_argument("-o", "--output", default="results", metavar="DIR",
-                        help="output folder (default: results)")
-    parser.add_argument("--samples", type=int, default=None, metavar="N",
-                        help="override the file's sample count")
-    parser.add_argument("--no-plots", action="store_true", help="write no PNGs")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress on the terminal (the summary is still printed)")
-    parser.set_defaults(func=run)
-
-
 def run(args: argparse.Namespace) -> int:
     from .._risk.file import run_risk_file, summary
 

@@ -9,57 +9,7 @@ import os
 from pathlib import Path
 import sys
 
-from .main import CLIError, add_param_args, params_from_args
-
-MODE_CHOICES = ("least_stable", "fast", "slow", "0", "1", "2", "3")
-
-
-def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "simulate",
-        help="nonlinear time-domain run: growth of the swinging vs the linear theory",
-        description=(
-            "Integrate the nonlinear equations (1)-(8) from a small swing on a linear "
-            "eigenmode (or an offset), measure the growth rate and compare it with the "
-            "linear one, find where the growth leaves the linear theory (10 %) and stop "
-            "where the tether goes slack (l <= l0, where the model leaves its "
-            "assumptions).  Writes trajectory.nc (xarray/netCDF), locus.png and "
-            "amplitude.png to the output folder."
-        ),
-    )
-    add_param_args(parser)
-    run_group = parser.add_argument_group("the run")
-    run_group.add_argument("--orbits", type=float, default=10.0,
-                           help="duration in orbits 2π/ω (default 10)")
-    run_group.add_argument("-o", "--output", default="results", metavar="DIR",
-                           help="folder for trajectory.nc, locus.png, amplitude.png "
-                           "(default results/; existing files are replaced)")
-    run_group.add_argument("--mode", default="least_stable", choices=MODE_CHOICES,
-                           help="eigenmode to start on (default: the least stable); "
-                           "0, 1: fast pair, 2, 3: slow pair")
-    run_group.add_argument("--amplitude", type=float, default=1.0, metavar="M",
-                           help="initial semi-major axis of the mode's ellipse (m, default 1)")
-    run_group.add_argument("--offset", type=float, nargs=4, default=None,
-                           metavar=("X", "Z", "XDOT", "ZDOT"),
-                           help="start from the steady state plus this offset (m, m/s) "
-                           "instead of on a mode")
-    run_group.add_argument("--points", type=int, default=None,
-                           help="output samples (default 100 per orbit + 1)")
-    run_group.add_argument("--rtol", type=float, default=1e-9, help="relative tolerance (1e-9)")
-    run_group.add_argument("--atol", type=float, default=None, metavar="M",
-                           help="absolute tolerance on the position deviation (m; "
-                           "default rtol times the initial deviation)")
-    run_group.add_argument("--solver", default="tsit5", choices=("tsit5", "dopri5", "dopri8"),
-                           help="explicit Runge-Kutta method of diffrax: tsit5 (default), "
-                           "dopri5 or dopri8 (8th order, for tight tolerances)")
-    run_group.add_argument("--fit-max-amplitude", type=float, default=None, metavar="M",
-                           help="fit the growth rate on amplitudes up to this (m; default "
-                           "max(100 m, 3 x the initial amplitude))")
-    run_group.add_argument("--no-check", action="store_true",
-                           help="skip the rerun at 100x tighter tolerances")
-    run_group.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
-
+from .main import CLIError, params_from_args
 
 def _check_args(args: argparse.Namespace) -> None:
     def positive(name, value):

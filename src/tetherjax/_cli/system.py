@@ -8,62 +8,14 @@ import argparse
 import json
 import math
 
-# flag: (System input, help); units are SI, the defaults the Note's hardware.
-_HARDWARE = (
-    ("altitude", "main-satellite altitude above the equatorial radius (m; default: the "
-     "Note's R = 6.6e6 m)"),
-    ("radius", "main-satellite orbit radius R (m), instead of --altitude"),
-    ("mass", "subsatellite mass m (kg; default 500)"),
-    ("cd", "drag coefficient C_D (default 2.2)"),
-    ("area", "total drag area S (m²), instead of --body-area + tether diameter × drag length"),
-    ("body_area", "subsatellite projected area (m²; default 2)"),
-    ("tether_diameter", "tether diameter (m; default 1.2e-3)"),
-    ("drag_length", "lumped tether drag length (m; default 6667)"),
-    ("l0", "unstretched tether length l0 (m; default 1e5)"),
-    ("ea", "tether axial stiffness EA (N), instead of --youngs-modulus"),
-    ("youngs_modulus", "tether Young's modulus E (Pa; default 8.84e9, the Note's 1e4 N at 1.2 mm)"),
-    ("min_altitude", "lowest accepted subsatellite altitude (m; default 80e3)"),
-)
-_ACTIVITY = ("f107", "f107a", "ap")
-
-
-def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "system",
-        help="a physical system in an atmosphere: operating point, stability, critical EA",
-        description=(
-            "Solve the operating point of a physical tethered system (the subsatellite's "
-            "own altitude, ρ_s and λ = -d ln ρ/dh there, from NRLMSIS 2.1 or an exponential "
-            "atmosphere), and report the Note's groups, stability, λ*, the margin λ*/λ and "
-            "the critical EA and tether diameter (operating point re-solved). SI units; "
-            "inputs not given are the Note's hardware."
-        ),
-    )
-    hw = parser.add_argument_group("hardware (SI; default: the Note's)")
-    for name, text in _HARDWARE:
-        hw.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
-                        metavar="VALUE", help=text)
-    atm = parser.add_argument_group("atmosphere")
-    atm.add_argument("--atmosphere", choices=("msis", "exponential"), default="msis",
-                     help="NRLMSIS 2.1 through pymsis (default) or the Note's exponential model")
-    atm.add_argument("--preset", choices=("solar-min", "moderate", "solar-max"), default=None,
-                     help="solar-activity level (default: moderate unless --f107 etc.)")
-    for name, text in (("f107", "daily F10.7 (sfu)"), ("f107a", "81-day mean F10.7 (sfu)"),
-                       ("ap", "daily Ap")):
-        atm.add_argument("--" + name, dest=name, type=float, default=None, metavar="VALUE",
-                         help=text)
-    atm.add_argument("--orbit-average", action="store_true",
-                     help="average NRLMSIS over local time (24 longitudes)")
-    atm.add_argument("--date", default=None, help="UTC epoch, ISO 8601 (default 2000-03-20T12:00:00)")
-    parser.add_argument("--json", action="store_true", help="machine-readable output")
-    parser.set_defaults(func=run)
+from tetherjax_cli.parser import SYSTEM_ACTIVITY, SYSTEM_HARDWARE
 
 
 def _atmosphere(args):
     from .._physics.atmosphere import ExponentialAtmosphere
     from .._physics.msis import MSISAtmosphere
 
-    given = {k: getattr(args, k) for k in _ACTIVITY if getattr(args, k) is not None}
+    given = {k: getattr(args, k) for k in SYSTEM_ACTIVITY if getattr(args, k) is not None}
     if args.atmosphere == "exponential":
         if given or args.preset or args.orbit_average or args.date:
             raise ValueError("--preset, --f107, --f107a, --ap, --orbit-average and --date are "
@@ -87,7 +39,7 @@ def evaluate(args) -> dict:
     from .._spectrum.quartic import least_stable_mode
     from .._stability.routh_hurwitz import is_stable, lambda_crit, lambda_crit_approx
 
-    inputs = {name: getattr(args, name) for name, _ in _HARDWARE if getattr(args, name) is not None}
+    inputs = {name: getattr(args, name) for name, _ in SYSTEM_HARDWARE if getattr(args, name) is not None}
     atmosphere = _atmosphere(args)
     system = System.note(**inputs)  # one-line ParameterError on non-physical input
     p = params_from_system(system, atmosphere)  # one-line ParameterError without a steady state
@@ -140,7 +92,7 @@ def _text(r: dict) -> str:
         f"  {'STABLE' if r['stable'] else 'UNSTABLE'}: growth rate {r['growth_rate']:.5g} 1/s"
         + (f" (e-folds in {1 / r['growth_rate'] / 3600:.3g} h)" if r["growth_rate"] > 0 else "")
         + f", frequency {r['frequency']:.5g} rad/s",
-        f"  λ* = {r['lambda_crit']:.6g} 1/m exact (Eq. (21): {r['lambda_crit_approx']:.6g}); "
+        f"  λ* = {r['lambda_crit']:.6g} 1/m exact (Eq. (21): {r['lambda_crit_approx']:.6g} 1/m); "
         f"margin λ*/λ = {r['margin']:.4g} (> 1: stable)",
     ]
     ea = r["critical_ea"]

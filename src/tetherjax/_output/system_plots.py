@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .._physics.system import INPUTS, NOTE_HARDWARE
+from .units import ATMOSPHERE_UNITS
 
 _DISPLAY = {
     "altitude": (1e3, "km"), "radius": (1e3, "km"), "sub_altitude": (1e3, "km"),
@@ -22,10 +23,6 @@ _DISPLAY = {
 _SYMBOL = {"ea": "EA", "tether_diameter": "d", "youngs_modulus": "E", "mass": "m",
            "l0": "l0", "area": "S", "cd": "C_D"}
 
-_EXTRA_UNITS = {
-    "preset": "", "f107": "sfu", "f107a": "sfu", "ap": "", "lat": "deg", "lon": "deg",
-    "rho0": "kg/m³", "scale_height": "m", "h0": "m",
-}
 _EXTRA_MEANING = {
     "preset": "solar-activity preset", "f107": "daily F10.7", "f107a": "81-day mean F10.7",
     "ap": "daily Ap index", "lat": "latitude", "lon": "longitude",
@@ -40,7 +37,7 @@ _EXTRA_MEANING = {
 def _display(name: str) -> tuple[float, str]:
     if name in _DISPLAY:
         return _DISPLAY[name]
-    unit = INPUTS[name][0] if name in INPUTS else _EXTRA_UNITS.get(name, "")
+    unit = INPUTS[name][0] if name in INPUTS else ATMOSPHERE_UNITS.get(name, "")
     return 1.0, unit
 
 

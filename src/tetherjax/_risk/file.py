@@ -408,6 +408,8 @@ def write_netcdf(ds, path: Path) -> Path:
 
 def summary(run: RiskRun) -> str:
     """The answer in a few lines."""
+    from .._output.units import unit_of, with_unit
+
     r = run.risk
     lo, hi = r.interval
     what = {"wilson": "Wilson", "clopper-pearson": "Clopper–Pearson"}.get(
@@ -426,13 +428,14 @@ def summary(run: RiskRun) -> str:
         lines.append(f"  margin λ*/λ: median {q[1]:.4g}, 5-95 % [{q[0]:.4g}, {q[2]:.4g}] "
                      f"(first {r.margin.size:,} samples)")
     if r.method == "importance":
-        lines.append(f"  design point: {', '.join(f'{k} = {v:.6g}' for k, v in r.design_point.items())}"
+        lines.append("  design point: " + ", ".join(with_unit(f"{k} = {v:.6g}", unit_of(k))
+                                                 for k, v in r.design_point.items())
                      f" (β = {r.beta:.3f})")
     d = run.design
     if d is not None:
         lines.append(
             f"  design: smallest {d.name} with the {d.confidence:.0%} upper bound of "
-            f"P(unstable) <= {d.target:g}: {d.name} = {d.value:.6g}  "
+            f"P(unstable) <= {d.target:g}: {with_unit(f'{d.name} = {d.value:.6g}', unit_of(d.name))}  "
             f"(P = {d.probability:.3g}, upper {d.interval[1]:.3g}; {d.iterations} steps after "
             f"the bracket)")
     lines.append("  wrote " + ", ".join(str(p) for p in run.paths))

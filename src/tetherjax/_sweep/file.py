@@ -116,6 +116,7 @@ class SweepRun:
     points_computed: int | None = None  # by this run (a resumed store had the rest)
     replaced: tuple[Path, ...] = ()  # output files that existed and were replaced
     write_seconds: float | None = None  # writing NetCDF and drawing the map, after the sweep
+    axes: tuple[str, ...] = ()  # the sweep file's axes, in its order (that of every summary)
 
 
 # --------------------------------------------------------------------------- reading
@@ -314,6 +315,43 @@ def _check_range(c: _Checker, name: str, values: np.ndarray, key: str) -> None:
             )
 
 
+def _check_some_point_has_a_steady_state(c: _Checker, fixed: Mapping[str, float],
+                                         axes: Mapping[str, np.ndarray]) -> None:
+    """Refuse, before anything runs, a grid on which no point can have a steady state:
+    EA/m > 3 ω² l0 (Eqs. (10), (12)) and Ω < ω fail at every point.  (Per point, the
+    sweep marks such points invalid; a grid of nothing but those is a mistake in the
+    file, most often a fixed value in the wrong unit.)"""
+    from .._model.params import PAPER
+
+    if hasattr(c, "check_range") or not set(axes) <= set(FIELDS):  # a model's sweep file
+        return
+
+    def span(name: str) -> tuple[float, float, str]:
+        if name in axes:
+            return float(np.min(axes[name])), float(np.max(axes[name])), f"axes.{name}"
+        v = fixed.get(name, PAPER[name])
+        return v, v, f"fixed.{name}" if name in fixed else "fixed"
+
+    ea_lo, ea_hi, ea_key = span("ea_m")
+    w_lo, _, w_key = span("omega")
+    l0_lo, _, l0_key = span("l0")
+    load = 3.0 * w_lo**2 * l0_lo
+    if not ea_hi > load:
+        what = "ea_m" if ea_key != "fixed" else "ea_m (the Note's value, not given)"
+        raise c.error(
+            ea_key if ea_key != "fixed" else (w_key if w_key != "fixed" else l0_key),
+            f"{what} = {ea_hi!r} N/kg{' at most' if ea_lo != ea_hi else ''} is not above "
+            f"3 ω² l0 = {load:.6g} N/kg (its smallest value on the grid): no point of the "
+            "sweep has a steady state, the tether cannot hold the gravity-gradient load "
+            "(Eqs. (10), (12)); check the unit of EA/m (N/kg)")
+    oe_lo, _, oe_key = span("omega_earth")
+    _, w_hi, _ = span("omega")
+    if not oe_lo < w_hi:
+        raise c.error(oe_key if oe_key != "fixed" else w_key,
+                      f"omega_earth = {oe_lo!r} 1/s is not below omega = {w_hi!r} 1/s at any "
+                      "point: no point of the sweep has a steady state")
+
+
 def _parse_fixed(c: _Checker, fixed: Any, axes: Mapping[str, Any]) -> dict[str, float]:
     table = c.table(fixed, "fixed")
     out = {}
@@ -455,6 +493,7 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path, text: str = "") -> Sw
             "a sweep can hold (block indices and markers of a store); split the sweep"
         )
     fixed = _parse_fixed(c, data.get("fixed", {}), axes)
+    _check_some_point_has_a_steady_state(c, fixed, axes)
     quantities = _parse_quantities(c, data["quantities"]) if "quantities" in data else None
     computed = tuple(q for q in QUANTITIES if quantities is None or q in quantities or q == "valid")
     plot = _parse_plot(c, data.get("plot"), tuple(axes), computed)
@@ -494,6 +533,11 @@ def label_axes(ds: "xr.Dataset", labels: Mapping[str, list[str]]) -> "xr.Dataset
         if name in ds.dims:
             ds = ds.assign_coords({name: (name, np.array(names), {"long_name": "solar-activity preset"})})
     return ds
+
+
+def _has_figure(spec: SweepSpec) -> bool:
+    """False for a physical sweep over categorical axes only (nothing to draw against)."""
+    return spec.inputs is None or spec.plot.plot.get("kind") is not None
 
 
 def _draw(spec: SweepSpec, ds: "xr.Dataset", path: Path) -> None:
@@ -569,7 +613,8 @@ def check_destinations(spec: SweepSpec, out_dir: Path, store: str | Path | None 
     # The lengths first: looking at a name too long (exists, is_dir) raises ENAMETOOLONG.
     check_names([out_dir], "-o/--output")
     _writable_folder(out_dir, "-o/--output")
-    outputs = [out_dir / f"{spec.name}.png"] + ([] if store is not None else [out_dir / f"{spec.name}.nc"])
+    outputs = ([out_dir / f"{spec.name}.png"] if _has_figure(spec) else []) + (
+        [] if store is not None else [out_dir / f"{spec.name}.nc"])
     check_output_names(outputs, f"{spec.path}: name")
     for file in outputs:
         if not file.is_symlink() and file.exists() and not file.is_file():
@@ -655,7 +700,9 @@ def run_sweep_file(
         from .store import points_done_by, store_status
 
         png_path: Path | None = out_dir / f"{spec.name}.png"
-        if store_status(store).complete:
+        if not _has_figure(spec):
+            png_path = None
+        elif store_status(store).complete:
             # Several processes of a multi-host run may see the store complete:
             # each draws into its own file and renames it into place (atomic outputs).
             _draw(spec, ds, png_path)
@@ -663,22 +710,26 @@ def run_sweep_file(
             png_path = None  # other processes' blocks are still missing
         computed = points_done_by(store, *process_info()) - before
         return SweepRun(ds, Path(store), png_path, seconds, Path(store), n_devices, computed,
-                        replaced=replaced, write_seconds=time.perf_counter() - written)
+                        replaced=replaced, write_seconds=time.perf_counter() - written,
+                        axes=tuple(spec.axes))
     ds = label_axes(ds, spec.labels)
     nc_path = out_dir / f"{spec.name}.nc"
     if not quiet and sys.stderr.isatty():
-        print(f"writing {nc_path} and the map ...", file=sys.stderr, flush=True)
+        print(f"writing {nc_path}{' and the map' if _has_figure(spec) else ''} ...",
+              file=sys.stderr, flush=True)
     write_netcdf(ds, nc_path)
-    png_path = out_dir / f"{spec.name}.png"
-    _draw(spec, ds, png_path)
+    png_path = out_dir / f"{spec.name}.png" if _has_figure(spec) else None
+    if png_path is not None:
+        _draw(spec, ds, png_path)
     return SweepRun(ds, nc_path, png_path, seconds, None, n_devices, replaced=replaced,
-                    write_seconds=time.perf_counter() - written)
+                    write_seconds=time.perf_counter() - written, axes=tuple(spec.axes))
 
 
 def summary(run: SweepRun, name: str | None = None) -> str:
     """A few lines on a finished sweep: points, share valid and stable, time."""
     ds = run.dataset
-    dims = [d for d in ds.dims]
+    # The sweep file's order, whatever order the engine stores the axes in.
+    dims = [d for d in run.axes if d in ds.dims] + [d for d in ds.dims if d not in run.axes]
     n = math.prod(ds.sizes[d] for d in dims)
     shape = " × ".join(f"{d} {ds.sizes[d]}" for d in dims)
     name = name or ds.attrs.get("sweep_name", run.nc_path.stem)
@@ -700,6 +751,10 @@ def summary(run: SweepRun, name: str | None = None) -> str:
         if "stable" in ds:
             text += f", stable at {100 * float(ds.stable.mean()):.1f}%"
         lines.append(text)
+    if run.store is None or n <= 1_000_000:  # a large store is not read whole for this
+        from .physical import critical_altitudes
+
+        lines.extend(critical_altitudes(ds))
     no_state = (status.points_done > 0 and status.valid == 0) if run.store is not None else (
         "valid" in ds and not bool(ds.valid.any()))
     if no_state:
@@ -710,12 +765,19 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     where = f" on {run.devices} devices" if run.devices > 1 else ""
     # Honest timing: computing (JIT compilation included: on small sweeps it is most
     # of the time, so the rate is a lower bound) and writing, each on its own.
-    text = (
-        f"  computed in {run.seconds:.2f} s{where} ({rate:.3g} points/s including JIT "
-        "compilation or its cache"
-        + (f"; {computed:,} points computed by this run" if run.points_computed is not None else "")
-        + ")"
-    )
+    if run.points_computed == 0 and run.store is not None:
+        # A resumed store with nothing left: no rate to report (it would read 0 points/s).
+        text = (f"  nothing to compute: all {status.n_blocks:,} blocks were already done"
+                if status.complete else "  this run computed no point (the missing blocks "
+                "are other processes')") + f" (checked in {run.seconds:.2f} s)"
+    else:
+        text = (
+            f"  computed in {run.seconds:.2f} s{where} ({rate:.3g} points/s including JIT "
+            "compilation or its cache"
+            + (f"; {computed:,} points computed by this run" if run.points_computed is not None
+               else "")
+            + ")"
+        )
     if run.write_seconds is not None:
         text += f", written in {run.write_seconds:.2f} s"
     lines.append(text)

@@ -25,7 +25,7 @@ jitted tiles).  The differences from a sweep of the Note's groups::
     min = 1e3           # bisection bracket, in the input's unit
     max = 1e8
 
-    [plot]              # optional
+    [plot]              # optional (no figure for a sweep over presets only)
     kind = "lines"      # "lines" (x plus at most one more axis) or "map" (two axes)
     x = "altitude"
     rows = ["stable", "lam", "growth_rate", "critical"]     # lines
@@ -313,6 +313,9 @@ def _parse_plot(path, data, axes, stabilise) -> dict[str, Any]:
     names = [a.name for a in axes]
     if len(axes) > 2:
         raise _fail(path, "[axes]", f"{len(axes)} axes; the plot shows at most 2")
+    if not numeric and not table:
+        # Only categorical axes (presets): nothing to draw against; NAME.nc only.
+        return {"kind": None}
     kind = table.get("kind", "map" if len(numeric) == 2 else "lines")
     if kind not in PLOT_KINDS:
         raise _fail(path, "[plot] kind", f"unknown kind {kind!r}; kinds: {', '.join(PLOT_KINDS)}")
@@ -481,3 +484,39 @@ def attrs(spec: Spec) -> dict[str, Any]:
                             f"{spec.stabilise['max']:g}]")
     out["defaults"] = engine_inputs(spec).defaults_text()
     return out
+
+
+def critical_altitudes(ds: "Any", most: int = 8) -> list[str]:
+    """Summary lines: the main-satellite altitudes where the stability changes along
+    the ``altitude`` axis, one line per series of the other axes (at most ``most``).
+
+    Between neighbouring grid altitudes whose verdicts differ (both with a steady
+    state), the altitude is where the margin λ* − λ, interpolated linearly, is zero;
+    its error is below the grid spacing.  No line without an altitude axis."""
+    if "altitude" not in ds.dims or "stable" not in ds or "margin" not in ds:
+        return []
+    others = [d for d in ds.dims if d != "altitude"]
+    stable = ds["stable"].transpose("altitude", *others).values
+    valid = ds["valid"].transpose("altitude", *others).values
+    margin = ds["margin"].transpose("altitude", *others).values
+    h = ds["altitude"].values
+    series = list(np.ndindex(*stable.shape[1:]))
+    lines = []
+    for index in series[:most]:
+        s, v, m = stable[(slice(None),) + index], valid[(slice(None),) + index], margin[(slice(None),) + index]
+        found = []
+        for i in range(len(h) - 1):
+            if v[i] and v[i + 1] and s[i] != s[i + 1]:
+                t = m[i] / (m[i] - m[i + 1]) if np.isfinite(m[i] - m[i + 1]) and m[i] != m[i + 1] else 0.5
+                at = h[i] + min(max(t, 0.0), 1.0) * (h[i + 1] - h[i])
+                found.append(f"{at / 1e3:.4g} km (stable {'above' if s[i + 1] else 'below'})")
+        where = ", ".join(f"{d} = {ds[d].values[k]}" for d, k in zip(others, index))
+        text = ", ".join(found) if found else (
+            "none: stable at every altitude" if v.all() and s.all() else
+            "none: unstable at every altitude" if v.all() and not s.any() else
+            "none on the grid")
+        lines.append(f"  critical altitude{'s' if len(found) > 1 else ''}"
+                     f"{' (' + where + ')' if where else ''}: {text}")
+    if len(series) > most:
+        lines.append(f"  ... and {len(series) - most:,} more series (the NetCDF has them all)")
+    return lines
