@@ -166,13 +166,16 @@ def test_one_rule_for_negative_axes_and_fixed_values(tmp_path, capsys):
     one_line_error(capsys, "fixed.ea_m", "-20.0 N/kg is outside the allowed range (0, inf) N/kg")
 
 
-def test_a_sweep_without_any_steady_state_draws_a_map_that_says_so(tmp_path, capsys):
+def test_a_sweep_file_without_any_steady_state_is_refused_and_such_a_map_says_so(tmp_path, capsys):
+    """A grid on which no point can have a steady state is a mistake in the file: it
+    is refused before anything runs (issue 25); a map of one, from Python, says why
+    it is all grey."""
     toml = write(tmp_path, SMALL + "[fixed]\nea_m = 0.1\n")  # below 3 ω² l0: nowhere valid
-    assert main(["sweep", str(toml), "-o", str(tmp_path / "o")]) == 0
-    assert (tmp_path / "o" / "small.png").is_file() and (tmp_path / "o" / "small.nc").is_file()
-    import xarray as xr
-
-    ds = xr.open_dataset(tmp_path / "o" / "small.nc")
+    assert main(["sweep", str(toml), "-o", str(tmp_path / "o")]) == 2
+    one_line_error(capsys, "fixed.ea_m: ea_m = 0.1 N/kg is not above 3 ω² l0",
+                   "no point of the sweep has a steady state")
+    assert not (tmp_path / "o").exists()
+    ds = tj.sweep({"lam": np.geomspace(1e-5, 1e-4, 4)}, {"ea_m": 0.1}, ["stable"], quiet=True)
     fig = tj.plot_map(ds, "lam", None, "stable")
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert any("no steady state anywhere" in t for t in texts)

@@ -160,6 +160,12 @@ def __getattr__(name: str):
 
 # --- end generic engine ---
 
+__all__ = [_name for _name, _value in list(globals().items())
+           if not _name.startswith("_") and not isinstance(_value, type(_metadata))]
+"""The public names: every name re-exported above (``from ._x import y as y``), in
+their order; ``tetherjax.models`` (the shipped models, imported on first use) is
+not in it."""
+
 try:
     __version__ = _metadata.version("tetherjax")
 except _metadata.PackageNotFoundError:  # running from a source tree without install

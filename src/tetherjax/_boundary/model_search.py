@@ -32,7 +32,13 @@ from .search import (
 
 
 class BoundaryKind(enum.IntEnum):
-    """What crosses at a model's boundary (the ``kind`` of :class:`ModelBoundary`)."""
+    """What crosses at a model's boundary (the ``kind`` of :class:`ModelBoundary`).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> [kind.name for kind in tj.BoundaryKind]
+        ['NONE', 'HOPF', 'FOLD']
+    """
 
     NONE = 0
     """No boundary solved (see the flag)."""
@@ -52,6 +58,11 @@ class ModelBoundary(NamedTuple):
         crossings: int32 changes of stability seen on the sampling grid.
         stable_below: True where stable just below ``value`` and unstable above.
         kind: int32 :class:`BoundaryKind` (1 hopf, 2 fold, 0 where not OK).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> tj.ModelBoundary._fields             # what Model.find_boundary returns (see tj.Model)
+        ('value', 'flag', 'crossings', 'stable_below', 'kind')
     """
 
     value: jax.Array
@@ -239,7 +250,20 @@ def find_boundary(
 
 class ModelBoundaryCurve(NamedTuple):
     """y*(x) in the plane of two parameters: x, y (NaN unless flag OK), flag,
-    stable_below, kind."""
+    stable_below, kind.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, p):                     # stable while mu < nu
+        ...     return jnp.array([(p["mu"] - p["nu"]) * x[0] - x[1], x[0] + (p["mu"] - p["nu"]) * x[1]])
+        ...
+        >>> model = tj.Model("shifted", field, {"mu": -1.0, "nu": 0.0}, equilibrium=lambda p: jnp.zeros(2))
+        >>> curve = model.boundary_curve(model.params(), "nu", "mu", jnp.array([0.0, 0.5]), y_lo=-2.0, y_hi=2.0)
+        >>> print(bool(jnp.allclose(curve.y, jnp.array([0.0, 0.5]), atol=1e-9)),
+        ...       tj.BoundaryKind(int(curve.kind[0])).name)          # mu* = nu
+        True HOPF
+    """
 
     x: jax.Array
     y: jax.Array

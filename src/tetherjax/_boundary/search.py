@@ -64,7 +64,14 @@ _EPS = float(np.finfo(np.float64).eps)
 
 
 class BoundaryFlag(enum.IntEnum):
-    """Status of one boundary solve (the ``flag`` of :class:`Boundary`)."""
+    """Status of one boundary solve (the ``flag`` of :class:`Boundary`).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> b = tj.find_boundary(tj.Params.paper(), "ea_m", 1.0, 10.0)    # stable nowhere in [1, 10]
+        >>> print(tj.BoundaryFlag(int(b.flag)).name, float(b.value))
+        NO_CROSSING nan
+    """
 
     OK = 0
     """Exactly one crossing of the stability boundary in [lo, hi], solved."""
@@ -118,6 +125,13 @@ class Boundary(NamedTuple):
         stable_below: True where the system is stable just below y* and unstable just
             above it; False where it is the other way round, or where ``flag`` is not
             OK.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> b = tj.find_boundary(tj.Params.paper(), "ea_m", 1.0, 1e4)
+        >>> print(f"EA/m* = {float(b.value):.6f} N/kg, {tj.BoundaryFlag(int(b.flag)).name}, "
+        ...       f"{int(b.crossings)} crossing, stable below: {bool(b.stable_below)}")
+        EA/m* = 131.722981 N/kg, OK, 1 crossing, stable below: False
     """
 
     value: jax.Array
@@ -135,7 +149,17 @@ class Boundary(NamedTuple):
 
 
 class BoundaryError(ValueError):
-    """No usable stability boundary in the bracket given to a scalar front end."""
+    """No usable stability boundary in the bracket given to a scalar front end.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.boundary_value(tj.Params.paper(), "ea_m", 1.0, 10.0)
+        ... except tj.BoundaryError as exc:
+        ...     print(isinstance(exc, ValueError))
+        ...
+        True
+    """
 
 
 def _field_index(name: str) -> jax.Array:
@@ -457,6 +481,15 @@ def find_boundary(
     Where ``value`` is NaN its derivatives are NaN too (in every field, lo and hi
     included, under grad, jacfwd and jacrev): to differentiate a batch holding
     failed points, replace their inputs by a good point first (double where).
+
+    Examples:
+        >>> import jax
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(f"{float(tj.find_boundary(p, 'ea_m', 1.0, 1e4).value):.6f} N/kg")   # stable above
+        131.722981 N/kg
+        >>> print(f"{float(jax.grad(lambda q: tj.find_boundary(q, 'ea_m', 1.0, 1e4).value)(p).lam):.5e}")
+        8.72715e+05
     """
     index = _field_index(name)
     if samples < 2:
@@ -492,10 +525,33 @@ def boundary_value(
     """Scalar front end of :func:`find_boundary`: the boundary value of ``name`` in
     [lo, hi] (in the field's unit) as a Python float.
 
+
+    Args:
+        p: scalar parameters (field ``name`` ignored).
+        name: the field to solve for, one of ``tetherjax.FIELDS``.
+        lo, hi: the bracket, in the field's unit.
+        samples: grid points on which the crossings are counted.
+
+
+    Returns:
+        y* in the field's unit (a Python float).
+
     Raises:
         BoundaryError: (a ``ValueError``) with a one-line message naming the field,
             the bracket and the reason, where :func:`find_boundary` would return NaN
             (no crossing, several, a bad bracket, a bracket leaving the domain).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(f"{tj.boundary_value(p, 'ea_m', 1.0, 1e4):.6f}")
+        131.722981
+        >>> try:
+        ...     tj.boundary_value(p, "ea_m", 1.0, 10.0)
+        ... except tj.BoundaryError as exc:
+        ...     print(exc)
+        ...
+        no stability boundary for ea_m in [1, 10] N/kg: the system is unstable throughout (33 samples); widen the bracket
     """
     index = _field_index(name)
     if p.shape != ():
@@ -544,6 +600,14 @@ class BoundaryCurve(NamedTuple):
             not OK.
         flag: int32 :class:`BoundaryFlag` per x.
         stable_below: True where the system is stable for y just below y*(x).
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> curve = tj.boundary_curve(tj.Params.paper(), "rho_cds_m", "ea_m", jnp.array([1e-9, 2e-9, 4e-9]),
+        ...                           y_lo=1.0, y_hi=1e4)
+        >>> print(curve.y.round(3), curve.flag)
+        [130.806 131.723 135.493] [0 0 0]
     """
 
     x: jax.Array
@@ -587,6 +651,14 @@ def boundary_curve(
         of two branches.  (A fold narrower than one grid cell of the y range is not
         seen; see :func:`find_boundary`.)  Differentiable in the other fields like
         :func:`find_boundary`.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> curve = tj.boundary_curve(tj.Params.paper(), "rho_cds_m", "ea_m", jnp.array([1e-9, 2e-9, 4e-9]),
+        ...                           y_lo=1.0, y_hi=1e4)
+        >>> print(curve.y.round(3), curve.flag)
+        [130.806 131.723 135.493] [0 0 0]
     """
     _field_index(x)
     _field_index(y)
@@ -616,6 +688,18 @@ def scaled_boundary_function(p: Params) -> jax.Array:
     ρ_s C_D S/m, so Δ3 itself goes to zero like (ρ_s C_D S/m)² in the undamped limit
     and would draw a Newton search in the drag towards ρ_s C_D S/m = 0; Δ3/a3² stays of
     order one there.  NaN where no steady state exists or there is no drag.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
+    Returns:
+        Δ3/a3², dimensionless, shape ``p.shape``.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(float(tj.scaled_boundary_function(p)) < 0, float(tj.boundary_function(p)) < 0)   # same sign
+        True True
     """
     p = p.broadcast()
     a3 = dimensionless_polynomial(p).a3
@@ -667,6 +751,12 @@ def design_search(
         stability and 0 elsewhere; ``flag`` OK, NOT_CONVERGED, or INVALID_INPUT /
         NO_STEADY_STATE for a start outside the domain.  ``value`` carries the same
         implicit-function-theorem derivative as :func:`find_boundary`'s.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> b = tj.design_search(tj.Params.paper(), "ea_m", 100.0)      # Newton from EA/m = 100 N/kg
+        >>> print(f"{float(b.value):.6f} N/kg, {tj.BoundaryFlag(int(b.flag)).name}")
+        131.722981 N/kg, OK
     """
     index = _field_index(name)
     p, start, _ = _broadcast_inputs(p, start, 0.0)

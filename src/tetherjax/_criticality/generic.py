@@ -32,6 +32,11 @@ class HopfPoint(NamedTuple):
         hopf: True where the point is a simple Hopf point (l1 and the
             transversality finite; either may be 0, where the cycle's fields are NaN).
         l1_error: the rounding bound of l1 (:class:`~tetherjax.HopfCoefficients`).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> tj.HopfPoint._fields                 # what model_criticality returns (see its example)
+        ('l1', 'omega', 'transversality', 'amplitude_coefficient', 'period', 'cycle_side', 'supercritical', 'hopf', 'l1_error')
     """
 
     l1: jax.Array
@@ -77,6 +82,22 @@ def model_criticality(
         args: the parameters (dict, NamedTuple, dataclass or object with ``replace``).
         name: the parameter crossed at the boundary.
         value: its boundary value α* (scalar).
+
+    Returns:
+        :class:`HopfPoint`.
+
+    Examples:
+        >>> import jax
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, args):                  # the Hopf normal form with parameter mu
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     mu = args["mu"]
+        ...     return jnp.array([mu * x[0] - x[1] - x[0] * r2, x[0] + mu * x[1] - x[1] * r2])
+        ...
+        >>> h = jax.jit(lambda mu: tj.model_criticality(field, lambda a: jnp.zeros(2), {"mu": mu}, "mu", mu))(0.0)
+        >>> print(f"l1 = {float(h.l1):.6f}, supercritical: {bool(h.supercritical)}, side {int(h.cycle_side)}")
+        l1 = -2.000000, supercritical: True, side 1
     """
     value = jnp.asarray(value, dtype=jnp.float64)
 

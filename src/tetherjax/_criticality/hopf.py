@@ -40,7 +40,13 @@ from .lyapunov import hopf_coefficients
 
 class CriticalityFlag(enum.IntEnum):
     """Status of a criticality evaluation: the :class:`~tetherjax.BoundaryFlag` codes
-    0-5 of the boundary solve, and one more."""
+    0-5 of the boundary solve, and one more.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> [flag.name for flag in tj.CriticalityFlag]
+        ['OK', 'NO_CROSSING', 'SEVERAL_CROSSINGS', 'INVALID_INPUT', 'NO_STEADY_STATE', 'NOT_CONVERGED', 'NOT_HOPF', 'DEGENERATE']
+    """
 
     OK = 0
     NO_CROSSING = 1
@@ -82,6 +88,11 @@ class Criticality(NamedTuple):
             tolerance times |dl1/dy|.  Two evaluations of l1 at one point (batched or
             not, any CPU) agree within the sum of their bounds; where |l1| is below
             it the flag is DEGENERATE.  NaN where ``flag`` is not OK or DEGENERATE.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> tj.Criticality._fields               # what criticality returns (see its example)
+        ('value', 'l1', 'omega', 'transversality', 'amplitude_coefficient', 'period', 'cycle_side', 'supercritical', 'stable_below', 'flag', 'l1_error')
     """
 
     value: jax.Array
@@ -190,7 +201,23 @@ def criticality_at(p: Params, name: str, flag: Any = None) -> Criticality:
     """Criticality at points already on the boundary: field ``name`` of ``p`` holds
     y* (e.g. ``lam = lambda_crit(p)``).  ``flag`` (int, broadcasting) marks points
     known to be bad (non-zero); default all OK where the field is finite.  The result's
-    ``stable_below`` is False (unknown here); use :func:`criticality` for a bracket."""
+    ``stable_below`` is False (unknown here); use :func:`criticality` for a bracket.
+
+    Args:
+        p: parameters on the boundary in field ``name``.
+        name: the field whose value in ``p`` is y*.
+        flag: non-zero marks points known to be bad (broadcasting; default: none).
+
+    Returns:
+        :class:`Criticality`.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> c = tj.criticality_at(p.replace(lam=tj.lambda_crit(p)), "lam")
+        >>> print(f"l1 = {float(c.l1):.3e} 1/m², period {float(c.period):.1f} s")
+        l1 = 8.573e-14 1/m², period 3088.1 s
+    """
     if name not in FIELDS:
         raise ValueError(f"unknown Params field {name!r}; fields are {FIELDS}")
     index = FIELDS.index(name)
@@ -215,12 +242,24 @@ def criticality(
     ``jax.grad`` of any field (l1 included) is the total derivative along the boundary,
     through find_boundary's implicit-function-theorem derivative of y*.
 
+
+    Args:
+        p, name, lo, hi, samples: as for :func:`find_boundary` (``name`` is the field
+            crossed, [lo, hi] its bracket).
+
     Returns:
         :class:`Criticality`.  ``supercritical`` True (l1 < 0): just past y* the swing
         saturates on a stable cycle of amplitude ≈ ``amplitude_coefficient`` ·
         sqrt(|y − y*|).  False with flag OK (l1 > 0): subcritical — no small cycle past
         y*; the cycle of that amplitude lies on the stable side, is unstable, and bounds
         the largest swing the steady state survives there.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> c = tj.criticality(tj.Params.paper(), "lam", 1e-6, 1e-4)      # the onset past λ*
+        >>> print(f"λ* = {float(c.value):.6e} 1/m, l1 = {float(c.l1):.3e} 1/m², "
+        ...       f"supercritical: {bool(c.supercritical)}, {tj.CriticalityFlag(int(c.flag)).name}")
+        λ* = 2.199642e-05 1/m, l1 = 8.573e-14 1/m², supercritical: False, OK
     """
     if name not in FIELDS:
         raise ValueError(f"unknown Params field {name!r}; fields are {FIELDS}")

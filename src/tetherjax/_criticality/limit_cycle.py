@@ -34,6 +34,14 @@ class LimitCycle(NamedTuple):
         period: 2π/ω0 (time unit of the vector field).
         side: +1 where the cycle exists for α > α*, −1 for α < α*.
         stable: True where the cycle is orbitally stable (l1 < 0).
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> q = jnp.array([1.0, -1.0j]) / jnp.sqrt(2.0)      # the normal form's eigenvector, <q, q> = 1
+        >>> cycle = tj.limit_cycle(-2.0, 1.0, 1.0, q)        # l1 = -2, ω0 = 1, d Re λ/dμ = 1
+        >>> print(cycle.amplitude_coefficient.round(6), round(float(cycle.period), 6), bool(cycle.stable))
+        [1. 1.] 6.283185 True
     """
 
     amplitude_coefficient: jax.Array
@@ -42,9 +50,28 @@ class LimitCycle(NamedTuple):
     stable: jax.Array
 
 
-def limit_cycle(l1, omega, transversality, q) -> LimitCycle:
+def limit_cycle(l1: jax.Array, omega: jax.Array, transversality: jax.Array,
+                q: jax.Array) -> LimitCycle:
     """The leading-order cycle from l1, ω0, μ' = d Re λ/dα and the eigenvector q
-    (⟨q, q⟩ = 1, shape (..., n)); formula in the module docstring.  Broadcasting."""
+    (⟨q, q⟩ = 1, shape (..., n)); formula in the module docstring.  Broadcasting.
+
+    Args:
+        l1: first Lyapunov coefficient (1/state²).
+        omega: ω0 (1/time).
+        transversality: μ' = d Re λ/dα at the Hopf point (1/time per unit of α).
+        q: the critical eigenvector, ⟨q, q⟩ = 1, shape (..., n).
+
+    Returns:
+        :class:`LimitCycle`.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> q = jnp.array([1.0, -1.0j]) / jnp.sqrt(2.0)      # the normal form's eigenvector, <q, q> = 1
+        >>> cycle = tj.limit_cycle(-2.0, 1.0, 1.0, q)        # l1 = -2, ω0 = 1, d Re λ/dμ = 1
+        >>> print(cycle.amplitude_coefficient.round(6), round(float(cycle.period), 6), bool(cycle.stable))
+        [1. 1.] 6.283185 True
+    """
     l1, omega, mu1 = (jnp.asarray(v, dtype=jnp.float64) for v in (l1, omega, transversality))
     ok = jnp.isfinite(l1) & jnp.isfinite(omega) & jnp.isfinite(mu1)
     ok = ok & (l1 != 0) & (omega > 0) & (mu1 != 0)

@@ -75,6 +75,11 @@ class HopfCoefficients(NamedTuple):
         l1_error: bound on the rounding error of ``l1`` from the sum that forms it
             (:func:`l1_rounding_bound`), units 1/state²: where |l1| is below it the
             sign of l1 is not significant (l1 = 0 within rounding: degenerate).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> tj.HopfCoefficients._fields          # what hopf_coefficients returns (see its example)
+        ('l1', 'c1', 'omega', 'eigenvalue', 'q', 'p', 'hopf', 'l1_error')
     """
 
     l1: jax.Array
@@ -178,7 +183,8 @@ def critical_pair(a: jax.Array):
     return lam, v[:, k], jnp.conj(u[k, :]), hopf
 
 
-def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = None):
+def hopf_coefficients(f: Callable, x0: jax.Array,
+                      jacobian: jax.Array | None = None) -> HopfCoefficients:
     """First Lyapunov coefficient and normal-form data of ẋ = f(x) at a steady state.
 
     One point, no batch axes (``jax.vmap`` it for a batch; it jits and differentiates).
@@ -194,6 +200,18 @@ def hopf_coefficients(f: Callable, x0: jax.Array, jacobian: jax.Array | None = N
         :class:`HopfCoefficients`; the formula, normalisation and sign convention are
         in the module docstring.  NaN (and ``hopf`` False) where x0 or A is not finite
         or A has no simple Hopf pair.
+
+    Examples:
+        >>> import jax
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def f(x, mu=0.0):                       # the Hopf normal form at mu = 0 (supercritical)
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     return jnp.array([mu * x[0] - x[1] - x[0] * r2, x[0] + mu * x[1] - x[1] * r2])
+        ...
+        >>> h = jax.jit(lambda x0: tj.hopf_coefficients(f, x0))(jnp.zeros(2))
+        >>> print(f"l1 = {float(h.l1):.6f}, ω0 = {float(h.omega):.6f}, Hopf point: {bool(h.hopf)}")
+        l1 = -2.000000, ω0 = 1.000000, Hopf point: True
     """
     x0 = jnp.asarray(x0, dtype=jnp.float64)
     a = jax.jacfwd(f)(x0) if jacobian is None else jnp.asarray(jacobian, dtype=jnp.float64)

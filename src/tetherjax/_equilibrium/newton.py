@@ -46,6 +46,18 @@ class ModelEquilibrium(NamedTuple):
     Attributes:
         state: x_s, shape ``p.shape + (n,)`` in the state's units; NaN where not valid.
         valid: True where the parameters are in range and the steady state was found.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, p):                     # the Hopf normal form; stable for mu < 0
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     return jnp.array([p["mu"] * x[0] - x[1] - x[0] * r2, x[0] + p["mu"] * x[1] - x[1] * r2])
+        ...
+        >>> model = tj.Model("hopf", field, {"mu": -1.0}, equilibrium=lambda p: jnp.zeros(2))
+        >>> eq = model.equilibrium(model.params())
+        >>> print(eq.state, bool(eq.valid))
+        [0. 0.] True
     """
 
     state: jax.Array

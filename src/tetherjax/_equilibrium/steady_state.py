@@ -22,6 +22,12 @@ class Equilibrium(NamedTuple):
         strain: tether strain ε = (l_s - l0)/l0, Eqs. (22), (24), computed without the
             cancellation of the difference so that stiff tethers keep all their digits.
         valid: True where a steady state exists and every input is finite and physical.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> eq = tj.equilibrium(tj.Params.paper())
+        >>> print(f"X_s = {float(eq.X):.6g} m, Z_s = {float(eq.Z):.6g} m, valid: {bool(eq.valid)}")
+        X_s = -101322 m, Z_s = -12848.4 m, valid: True
     """
 
     X: jax.Array
@@ -102,6 +108,13 @@ def equilibrium(p: Params) -> Equilibrium:
 
     Returns:
         :class:`Equilibrium` with fields of the broadcast shape of ``p``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> eq = tj.equilibrium(tj.Params.paper(ea_m=jnp.array([20.0, 0.3])))   # 0.3 N/kg < 3 ω² l0
+        >>> print(eq.l.round(1), eq.valid)
+        [102133.2      nan] [ True False]
     """
     p = p.broadcast()
     ok = inputs_valid(p)
@@ -140,7 +153,22 @@ def assumptions_hold(p: Params) -> jax.Array:
     ``valid`` says that the equations have a (finite, physical) steady state and every
     kernel's answer is that of the equations; ``assumptions_hold`` says in addition
     that the equations are a fair model of the system.  Sweeps carry it as the
-    ``assumptions_ok`` variable and ``tetherjax point`` reports it."""
+    ``assumptions_ok`` variable and ``tetherjax point`` reports it.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
+    Returns:
+        Boolean array of shape ``p.shape``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> print(tj.assumptions_hold(tj.Params.paper(l0=jnp.array([1e5, 6e5]))))   # l_s/R <= 0.05?
+        [ True False]
+        >>> print(tj.MAX_TETHER_TO_RADIUS)
+        0.05
+    """
     p = p.broadcast()
     eq = equilibrium(p)
     return eq.valid & (eq.l <= MAX_TETHER_TO_RADIUS * p.radius)

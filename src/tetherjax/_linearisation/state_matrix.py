@@ -22,6 +22,12 @@ class LinearCoefficients(NamedTuple):
         z'' + 2 x' + c_z z' + k_zx x + k_zz z = 0                                (16)
 
     with ' = d/dτ.  ``k_zx = k_xz + lam_zx * λ`` carries all the dependence on λ.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> c = tj.linear_coefficients(tj.Params.paper())
+        >>> print(f"c_x = {float(c.c_x):.4e}, k_xx = {float(c.k_xx):.6f}")
+        c_x = 6.2085e-03, k_xx = 138.411205
     """
 
     c_x: jax.Array  # -3 Z_s / (R (1 - Ω/ω)), drag damping of x
@@ -39,6 +45,20 @@ def linear_coefficients(p: Params, eq: Equilibrium | None = None) -> LinearCoeff
     They are written with the strain ε = (l_s - l0)/l0 instead of the difference
     l_s - l0, and with l_s³ - l0 X_s² = l_s² (l_s - l0) + l0 Z_s², so that no
     coefficient suffers cancellation for stiff tethers.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+        eq: the steady state of ``p`` if already computed (default: ``equilibrium(p)``).
+
+    Returns:
+        :class:`LinearCoefficients`, each field of the broadcast shape of ``p``
+            (dimensionless: time in units of 1/ω, lengths of l0).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> c = tj.linear_coefficients(tj.Params.paper())
+        >>> print(f"c_x = {float(c.c_x):.4e}, k_xx = {float(c.k_xx):.6f}")
+        c_x = 6.2085e-03, k_xx = 138.411205
     """
     p = p.broadcast()
     eq = equilibrium(p) if eq is None else eq
@@ -66,6 +86,16 @@ def state_matrix(p: Params) -> jax.Array:
     Returns:
         Array of shape ``p.shape + (4, 4)`` in SI units (1/s and 1/s²); NaN where no
         steady state exists.
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> a = tj.state_matrix(p)
+        >>> a.shape
+        (4, 4)
+        >>> print(np.allclose(np.sort_complex(np.linalg.eigvals(a)), np.sort_complex(tj.eigenvalues(p)), rtol=1e-9))
+        True
     """
     p = p.broadcast()
     eq = equilibrium(p)

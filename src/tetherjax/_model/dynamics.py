@@ -29,6 +29,15 @@ def vector_field(t: jax.Array | float, state: jax.Array, p: Params) -> jax.Array
 
     Returns:
         d state / dt, shape ``(..., 4)`` (m/s and m/s²).
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> eq = tj.equilibrium(p)
+        >>> at_rest = jnp.array([eq.X, eq.Z, 0.0, 0.0])
+        >>> print(jnp.abs(tj.vector_field(0.0, at_rest, p)).max() < 1e-12)   # the steady state is at rest
+        True
     """
     del t
     p = p.broadcast()

@@ -72,6 +72,21 @@ class Model:
         check: optional ``check(values: dict[str, float])`` raising ParameterError for
             coupled conditions on scalar parameters (e.g. the Note's existence domain).
         description: one line for documentation and Dataset attributes.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, p):                     # the Hopf normal form; stable for mu < 0
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     return jnp.array([p["mu"] * x[0] - x[1] - x[0] * r2, x[0] + p["mu"] * x[1] - x[1] * r2])
+        ...
+        >>> model = tj.Model("hopf", field, {"mu": -1.0}, equilibrium=lambda p: jnp.zeros(2))
+        >>> p = model.params(mu=-0.5)
+        >>> print(model.eigenvalues(p), bool(model.is_stable(p)))
+        [-0.5+1.j -0.5-1.j] True
+        >>> b = model.find_boundary(p, "mu", -1.0, 1.0)
+        >>> print(f"{abs(float(b.value)):.6f}", tj.BoundaryKind(int(b.kind)).name)   # mu* = 0
+        0.000000 HOPF
     """
 
     def __init__(

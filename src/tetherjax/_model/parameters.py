@@ -44,7 +44,20 @@ class ModelParams:
     """The parameters of a :class:`Model`, a JAX pytree: one leaf per parameter, in the
     model's order, each a float or an array; the leaves broadcast together.  Index it
     like a dict (``p["r"]``).  The model rides along as static data, so ``jit``,
-    ``vmap`` and ``grad`` see only the values."""
+    ``vmap`` and ``grad`` see only the values.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, p):                     # the Hopf normal form; stable for mu < 0
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     return jnp.array([p["mu"] * x[0] - x[1] - x[0] * r2, x[0] + p["mu"] * x[1] - x[1] * r2])
+        ...
+        >>> model = tj.Model("hopf", field, {"mu": -1.0}, equilibrium=lambda p: jnp.zeros(2))
+        >>> p = model.params(mu=jnp.array([-0.5, 0.5]))               # a batch of two points
+        >>> print(p["mu"], model.is_stable(p))
+        [-0.5  0.5] [ True False]
+    """
 
     __slots__ = ("model", "_values")
 

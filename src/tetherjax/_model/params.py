@@ -33,12 +33,32 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
 
 
 class ParameterError(ValueError):
-    """A non-physical parameter value given to a scalar front end."""
+    """A non-physical parameter value given to a scalar front end.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.Params.paper(ea_m=-1.0)
+        ... except tj.ParameterError as exc:
+        ...     print(exc)
+        ...
+        ea_m = -1.0 N/kg (tether stiffness per subsatellite mass EA/m) is outside the allowed range (0, inf) N/kg
+    """
 
 
 class ParameterTypeError(ParameterError, TypeError):
     """A :class:`Params` field that is not a real number or a real array (a string,
-    None, a boolean): refused at construction, naming the field."""
+    None, a boolean): refused at construction, naming the field.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.Params.paper(lam="abc")
+        ... except tj.ParameterTypeError as exc:
+        ...     print(type(exc).__name__, isinstance(exc, tj.ParameterError))
+        ...
+        ParameterTypeError True
+    """
 
 
 def _check_type(name: str, value: Any) -> None:
@@ -108,6 +128,24 @@ class Params:
         omega: orbital rate ω (1/s).
         omega_earth: rotation rate Ω of the Earth and its atmosphere (1/s).
         l0: unstretched tether length l0 (m).
+
+    Raises:
+        ParameterError: a Python-number field outside its range or a system without a
+            steady state, naming the field, its value and the allowed range.
+        ParameterTypeError: a field that is not a real number or array.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                       # the Note's numeric example
+        >>> print(p.lam, p.ea_m, p.rho_cds_m)
+        0.00015 20.0 2e-09
+        >>> grid = tj.Params.paper(lam=jnp.array([1e-5, 1.5e-4])[:, None], ea_m=jnp.array([20.0, 200.0]))
+        >>> grid.shape                                  # fields broadcast together
+        (2, 2)
+        >>> print(tj.is_stable(grid))
+        [[ True  True]
+         [False  True]]
     """
 
     lam: Any

@@ -60,7 +60,17 @@ def request_interleaving() -> str:
 
 
 def interleaving() -> str:
-    """Whether the kernels' loops are interleaved in this process, and if not, why."""
+    """Whether the kernels' loops are interleaved in this process, and if not, why.
+
+    Returns:
+        "on" where ``import tetherjax`` asked XLA:CPU for interleaved vector loops
+            before JAX started its backend, else "off" with the reason.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> tj.loop_interleaving() in ("on", "off") or tj.loop_interleaving().startswith(("on", "off"))
+        True
+    """
     return _interleaving
 
 

@@ -236,6 +236,15 @@ def plot_map(
 
     Returns:
         The :class:`matplotlib.figure.Figure`.
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> ds = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4), "ea_m": np.array([5.0, 20.0, 200.0])},
+        ...               quantities=["stable", "growth_rate"], quiet=True)
+        >>> fig = tj.plot_map(ds)                       # fig.savefig("map.png"), or path="map.png"
+        >>> print(type(fig).__name__, [ax.get_xlabel() for ax in fig.axes][:1])
+        Figure ['tether stiffness $EA/m$ (N/kg)']
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

@@ -57,6 +57,13 @@ class AtmosphereSample(NamedTuple):
         lam: local density gradient λ = -d ln ρ / dh (1/m), the λ of Eq. (18).
         valid: True where the altitude is inside the model's range and every input of
             the model is physical; density and lam are NaN elsewhere.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> atm = tj.ExponentialAtmosphere.note()                    # the Note's λ = 1.5e-4 1/m
+        >>> s = atm.sample(120e3)
+        >>> print(f"{float(s.lam):.4g} 1/m", bool(s.valid))
+        0.00015 1/m True
     """
 
     density: Any
@@ -70,6 +77,12 @@ class Atmosphere(Protocol):
     ``traceable`` is True for models written in JAX (their :meth:`sample` works under
     ``jit``/``vmap``/``grad``), False for host models (numpy in, numpy out).
     ``altitude_range`` is the closed interval (m) where :meth:`sample` answers.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> atm = tj.ExponentialAtmosphere.note()                    # one model that has what tj.Atmosphere asks
+        >>> atm.traceable, atm.altitude_range, tj.MSISAtmosphere().traceable
+        (True, (0.0, inf), False)
     """
 
     traceable: ClassVar[bool]
@@ -108,6 +121,13 @@ class ExponentialAtmosphere:
         rho0: density at the reference altitude h0 (kg/m³), > 0.
         scale_height: density scale height H (m), > 0.
         h0: reference altitude (m).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> atm = tj.ExponentialAtmosphere.note()                    # the Note's λ = 1.5e-4 1/m
+        >>> s = atm.sample(120e3)
+        >>> print(f"{float(s.lam):.4g} 1/m", bool(s.valid))
+        0.00015 1/m True
     """
 
     rho0: Any

@@ -39,6 +39,12 @@ class CriticalInput(NamedTuple):
             False if values below are.
         found: True where the bracket held one change of stability with a valid steady
             state on both sides.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> crit = tj.critical_input(lambda ea: tj.System.note(ea=ea), tj.ExponentialAtmosphere.note(), 1e3, 1e7)
+        >>> print(f"critical EA = {float(crit.value):.4g} N, stable above: {bool(crit.stable_above)}")
+        critical EA = 6.487e+04 N, stable above: True
     """
 
     value: Any
@@ -72,6 +78,12 @@ def critical_input(
 
     Returns:
         :class:`CriticalInput`.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> crit = tj.critical_input(lambda ea: tj.System.note(ea=ea), tj.ExponentialAtmosphere.note(), 1e3, 1e7)
+        >>> print(f"critical EA = {float(crit.value):.4g} N, stable above: {bool(crit.stable_above)}")
+        critical EA = 6.487e+04 N, stable above: True
     """
     if not (0 < lo < hi and math.isfinite(hi)):
         raise ParameterError(f"the bracket [{lo!r}, {hi!r}] must satisfy 0 < lo < hi < inf")
@@ -123,6 +135,21 @@ def critical_value(
     (:func:`~tetherjax.boundary_function`, Eq. (19)'s exact form):
     dy*/dθ = -(∂Δ3/∂θ)/(∂Δ3/∂y).  NaN and ``found`` False where the bracket holds no
     change of stability with a steady state on both sides.
+
+    Args:
+        make_system: maps an array of trial values of the input to a :class:`System`.
+        atmosphere: a traceable atmosphere model.
+        lo, hi: the bracket (unit of the input), both > 0.
+        steps: bisection halvings (static).
+
+    Returns:
+        :class:`CriticalInput`.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> crit = tj.critical_value(lambda ea: tj.System.note(ea=ea), tj.ExponentialAtmosphere.note(), 1e3, 1e7)
+        >>> print(f"critical EA = {float(crit.value):.4g} N, found: {bool(crit.found)}")
+        critical EA = 6.487e+04 N, found: True
     """
     from .._stability.routh_hurwitz import boundary_function
 

@@ -150,6 +150,14 @@ class SystemInputs:
         critical: optional (input, lo, hi): the critical value of one System input in
             the bracket [lo, hi] (:func:`~tetherjax.critical_value`) at every point.
         presets: names of the presets a ``preset`` axis indexes.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> inputs = tj.SystemInputs(tj.ExponentialAtmosphere.note(), critical=("ea", 1e3, 1e8))
+        >>> inputs.critical, inputs.presets
+        (('ea', 1000.0, 100000000.0), ('solar-min', 'moderate', 'solar-max'))
+        >>> # tj.sweep({"altitude": np.linspace(150e3, 400e3, 51)}, inputs=inputs): the Note's
+        >>> # groups, stability and the critical EA along altitude (see the physics page)
     """
 
     atmosphere: Any

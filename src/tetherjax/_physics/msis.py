@@ -81,6 +81,13 @@ class MSISAtmosphere:
             every local time, which an equatorial orbit sweeps in one revolution -- and
             λ is the gradient of that mean; the Note's ρ(altitude) picture.  If False
             (default), a snapshot at (lat, lon, date).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> atm = tj.MSISAtmosphere.from_preset("solar-max")
+        >>> s = atm.sample(120e3)
+        >>> print(f"ρ = {float(s.density):.3e} kg/m³, λ = {float(s.lam):.3e} 1/m")
+        ρ = 2.219e-08 kg/m³, λ = 1.289e-04 1/m
     """
 
     f107: Any = SOLAR_ACTIVITY["moderate"]["f107"]

@@ -50,7 +50,15 @@ def _is_number(value: Any) -> bool:
 
 
 class Status(enum.IntEnum):
-    """Outcome of :func:`operating_point` at each point."""
+    """Outcome of :func:`operating_point` at each point.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> op = tj.operating_point(tj.System.note(), tj.ExponentialAtmosphere.note())
+        >>> print(tj.Status(int(op.status)).name, f"h_s = {float(op.sub_altitude) / 1e3:.2f} km, "
+        ...       f"λ = {float(op.params.lam):.3g} 1/m")
+        OK h_s = 119.92 km, λ = 0.00015 1/m
+    """
 
     OK = 0
     BAD_INPUT = 1  # a non-physical input (System or atmosphere)
@@ -83,6 +91,13 @@ class OperatingPoint(NamedTuple):
         residual: h_s - h_main - X_s(ρ(h_s)) at the solution (m).
         status: :class:`Status` code (int32).
         valid: status == OK.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> op = tj.operating_point(tj.System.note(), tj.ExponentialAtmosphere.note())
+        >>> print(tj.Status(int(op.status)).name, f"h_s = {float(op.sub_altitude) / 1e3:.2f} km, "
+        ...       f"λ = {float(op.params.lam):.3g} 1/m")
+        OK h_s = 119.92 km, λ = 0.00015 1/m
     """
 
     params: Params
@@ -348,6 +363,13 @@ def operating_point(system: System, atmosphere: Atmosphere) -> OperatingPoint:
     Returns:
         :class:`OperatingPoint`; per-point failures carry NaN and a :class:`Status` code,
         never an exception.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> op = tj.operating_point(tj.System.note(), tj.ExponentialAtmosphere.note())
+        >>> print(tj.Status(int(op.status)).name, f"h_s = {float(op.sub_altitude) / 1e3:.2f} km, "
+        ...       f"λ = {float(op.params.lam):.3g} 1/m")
+        OK h_s = 119.92 km, λ = 0.00015 1/m
     """
     if atmosphere.traceable:
         return _operating_point_jit(system, atmosphere)
@@ -363,6 +385,20 @@ def params_from_system(system: System, atmosphere: Atmosphere) -> Params:
     explaining why (e.g. the subsatellite would sit below ``min_altitude``), and the
     result is a validated Params of Python floats.  Otherwise the result has array fields
     with NaN where :func:`operating_point` reports a failure.
+
+    Args:
+        system: :class:`System` (fields broadcast together).
+        atmosphere: an atmosphere model.
+
+    Returns:
+        :class:`Params` at the operating point (NaN where it has none, see
+            :func:`operating_point`).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.params_from_system(tj.System.note(), tj.ExponentialAtmosphere.note())
+        >>> print(f"EA/m = {float(p.ea_m):g} N/kg, stable: {bool(tj.is_stable(p))}")
+        EA/m = 20 N/kg, stable: False
     """
     op = operating_point(system, atmosphere)
     if not _is_scalar_front_end(system, atmosphere):

@@ -115,6 +115,17 @@ class System:
 
     Stored fields (resolved): radius, mass, cd, area, l0, ea, omega (None: Kepler),
     omega_earth, mu, earth_radius, min_altitude.
+
+    Raises:
+        ParameterError: a Python-number input outside its range, naming it.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> system = tj.System.note()                                # the Note's hardware, R = 6.6e6 m
+        >>> print(system.mass, system.l0, system.ea)
+        500.0 100000.0 10000.0
+        >>> print(tj.System(altitude=220e3, mass=500.0, l0=1e5, ea=1e4, area=10.0).radius)
+        6598137.0
     """
 
     radius: Any

@@ -89,6 +89,13 @@ class TabulatedAtmosphere:
         f107: F10.7 of each query (sfu; broadcasting); used only with several levels.
         altitude_range: (lo, hi) in m, where :meth:`sample` answers (static).
         inputs: description of the cases (static, for dataset attributes).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> table = tj.MSISAtmosphere.from_preset("moderate").tabulate()   # pure JAX: jit, vmap, grad
+        >>> exact = tj.MSISAtmosphere.from_preset("moderate").sample(150e3)
+        >>> print(abs(float(table.sample(150e3).lam) / float(exact.lam) - 1) < 1e-3)
+        True
     """
 
     nodes: Any

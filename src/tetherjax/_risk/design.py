@@ -44,6 +44,13 @@ class Design:
         below: (θ, upper bound) at the bracket's lower end, where the target is missed.
         iterations: evaluations after the two bracket ends.
         history: list of (θ, P, upper bound, dU/dθ) of every evaluation, in order.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> d = tj.risk_design({"lam": tj.Uniform(1e-5, 3e-5)}, name="ea_m", target=0.05, lo=20.0, hi=200.0,
+        ...                    samples=20_000)
+        >>> print(f"EA/m >= {d.value:.0f} N/kg for P <= {d.target} at {d.confidence:.0%}")
+        EA/m >= 26 N/kg for P <= 0.05 at 95%
     """
 
     name: str
@@ -157,7 +164,35 @@ def risk_design(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | Non
     (``"ea_m.mu"``).  Assumes U decreases with ``name`` in the bracket.  ``interval``:
     the Monte Carlo interval whose upper bound U is held to the target, "wilson" or
     "clopper-pearson" (the Newton slope uses the smooth Wilson bound either way; the
-    accepted answer is checked with the one asked for)."""
+    accepted answer is checked with the one asked for).
+
+    Args:
+        distributions, fixed, correlation, system, atmosphere, method: as for :func:`risk`.
+        name: the design input θ (a fixed field, a System input with ``system``, or a
+            distribution parameter such as ``"ea_m.mu"``).
+        target: the largest acceptable P(unstable).
+        lo, hi: the bracket of θ searched (its unit); the upper bound at ``hi`` must meet
+            the target.
+        samples: samples per evaluation (common random numbers across evaluations).
+        key: ``jax.random.key`` (default ``jax.random.key(0)``).
+        confidence: of the upper bound held to the target.
+        bandwidth: of the smoothed indicator behind the Newton slope (in ln(λ*/λ)).
+        rtol: relative precision of θ.
+        interval: "wilson" or "clopper-pearson".
+
+    Returns:
+        :class:`Design`.
+
+    Raises:
+        RiskInputError: bad input, or a bracket whose upper end misses the target.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> d = tj.risk_design({"lam": tj.Uniform(1e-5, 3e-5)}, name="ea_m", target=0.05, lo=20.0, hi=200.0,
+        ...                    samples=20_000)
+        >>> print(f"EA/m >= {d.value:.0f} N/kg for P <= {d.target} at {d.confidence:.0%}")
+        EA/m >= 26 N/kg for P <= 0.05 at 95%
+    """
     problem = make_problem(distributions, fixed, correlation, system, atmosphere)
     shift = None
     if method == "importance":

@@ -32,7 +32,17 @@ from jax.scipy.special import ndtr, ndtri
 
 class RiskInputError(ValueError):
     """Bad input to the risk analysis (a distribution, a field name, a correlation, a
-    sample count); the message names the input, its value and what is allowed."""
+    sample count); the message names the input, its value and what is allowed.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.risk({"lamda": tj.Uniform(1e-5, 2e-5)}, samples=1000)
+        ... except tj.RiskInputError as exc:
+        ...     print(str(exc).split(";")[0])
+        ...
+        unknown uncertain input 'lamda'
+    """
 
 
 def _is_number(value: Any) -> bool:
@@ -94,7 +104,15 @@ def _checked_scalars(obj: Distribution) -> bool:
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
 class Uniform(Distribution):
-    """Uniform on [low, high] (unit of the field): x = low + (high - low) Φ(z)."""
+    """Uniform on [low, high] (unit of the field): x = low + (high - low) Φ(z).
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> d = tj.Uniform(1e-5, 3e-5)                 # x = low + (high - low) Φ(z), z standard normal
+        >>> print(d.from_normal(jnp.array([-1.0, 0.0, 1.0])), d.cdf(2e-5))
+        [1.31731051e-05 2.00000000e-05 2.68268949e-05] 0.5000000000000001
+    """
 
     low: Any
     high: Any
@@ -117,7 +135,15 @@ class Uniform(Distribution):
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
 class Normal(Distribution):
-    """Normal with mean ``mean`` and standard deviation ``std`` > 0: x = mean + std z."""
+    """Normal with mean ``mean`` and standard deviation ``std`` > 0: x = mean + std z.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> d = tj.Normal(2e-5, 2e-6)                  # x = mean + std z
+        >>> print(d.from_normal(jnp.array([-1.0, 0.0, 1.0])), d.cdf(2e-5))
+        [1.8e-05 2.0e-05 2.2e-05] 0.5
+    """
 
     mean: Any
     std: Any
@@ -141,7 +167,14 @@ class Normal(Distribution):
 class LogNormal(Distribution):
     """ln x normal with mean ``mu`` and standard deviation ``sigma`` > 0:
     x = exp(mu + sigma z); the median is exp(mu).  :meth:`from_median` takes the median
-    and the geometric standard deviation instead."""
+    and the geometric standard deviation instead.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> d = tj.LogNormal.from_median(2e-5, 1.1)   # median 2e-5, geometric standard deviation 1.1
+        >>> print(f"{float(d.from_normal(0.0)):.3g} {float(d.cdf(2e-5)):.3f}")
+        2e-05 0.500
+    """
 
     mu: Any
     sigma: Any
@@ -173,7 +206,15 @@ class LogNormal(Distribution):
 @dataclasses.dataclass(frozen=True)
 class TruncatedNormal(Distribution):
     """Normal(mean, std) restricted to [low, high] (either may be ±inf):
-    x = mean + std Φ⁻¹(Φ(a) + (Φ(b) - Φ(a)) Φ(z)), a, b the standardised bounds."""
+    x = mean + std Φ⁻¹(Φ(a) + (Φ(b) - Φ(a)) Φ(z)), a, b the standardised bounds.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> d = tj.TruncatedNormal(2e-5, 2e-6, low=1.5e-5, high=2.5e-5)
+        >>> print(d.from_normal(jnp.array([-9.0, 0.0, 9.0])).round(10))    # stays within [low, high]
+        [1.5e-05 2.0e-05 2.5e-05]
+    """
 
     mean: Any
     std: Any
@@ -214,7 +255,16 @@ class Samples(Distribution):
     """The empirical distribution of user-given samples (1-D array, at least one
     finite value): x = the ⌈n Φ(z)⌉-th smallest sample, i.e. resampling with
     replacement.  Not continuous: importance sampling and sensitivities with respect
-    to its values are refused."""
+    to its values are refused.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> d = tj.Samples(np.array([1.8e-5, 2.1e-5, 2.3e-5, 1.9e-5]))    # resampled with replacement
+        >>> print(d.from_normal(jnp.array([-2.0, 2.0])))
+        [1.8e-05 2.3e-05]
+    """
 
     values: Any
     parameters: ClassVar[tuple[str, ...]] = ("values",)

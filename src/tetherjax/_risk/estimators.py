@@ -81,6 +81,14 @@ class Risk:
         beta: reliability index |u*| (importance sampling; P ≈ Φ(-β) for a flat
             failure surface).
         names: the uncertain inputs, in order.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> r = tj.risk({"lam": tj.Uniform(1e-5, 3e-5)}, samples=20_000)
+        >>> print(f"P = {r.probability:.3f} [{r.interval[0]:.3f}, {r.interval[1]:.3f}]")   # exact: 0.4002
+        P = 0.398 [0.391, 0.404]
+        >>> print(r.samples, r.method, r.names, f"{r.no_steady_state:g}")
+        20000 mc ('lam',) 0
     """
 
     probability: float
@@ -395,6 +403,15 @@ def risk(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | None = Non
     Returns:
         :class:`Risk`.  Bad input raises :class:`RiskInputError` (a ValueError) naming
         it.
+
+    Raises:
+        RiskInputError: (a ValueError) a bad distribution, name, correlation or count, named.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> r = tj.risk({"lam": tj.Uniform(1e-5, 3e-5)}, samples=20_000)
+        >>> print(f"P = {r.probability:.3f} [{r.interval[0]:.3f}, {r.interval[1]:.3f}]")   # exact: 0.4002
+        P = 0.398 [0.391, 0.404]
     """
     problem = make_problem(distributions, fixed, correlation, system, atmosphere)
     return run(problem, samples=samples, key=key, method=method, confidence=confidence,

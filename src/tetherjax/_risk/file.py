@@ -58,7 +58,21 @@ MAX_SEED = 2**63 - 1
 
 
 class RiskFileError(ValueError):
-    """A risk file that cannot be run; the message names the file and the key."""
+    """A risk file that cannot be run; the message names the file and the key.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import tetherjax as tj
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "r.toml"
+        >>> _ = path.write_text('name = "r"\\nsamples = 1000\\n[inputs.lamda]\\ndistribution = "uniform"\\n'
+        ...                     'low = 1e-5\\nhigh = 3e-5\\n')
+        >>> try:
+        ...     tj.run_risk_file(path, path.parent, quiet=True)
+        ... except tj.RiskFileError as exc:
+        ...     print(str(exc).split(": ", 1)[1])
+        ...
+        unknown uncertain input 'lamda'; allowed: lam, ea_m, rho_cds_m, radius, omega, omega_earth, l0
+    """
 
 
 @dataclasses.dataclass
@@ -275,7 +289,32 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
     design search and the P-against-design-input curve where asked; writes
     ``OUT/NAME.nc`` and PNGs ``OUT/NAME-margin.png`` (and ``OUT/NAME-design.png``).
     On a terminal each stage shows what it is doing and for how long, and the curve
-    a bar over its points; ``quiet=True`` shows nothing."""
+    a bar over its points; ``quiet=True`` shows nothing.
+
+    Args:
+        path: the risk file (TOML; its schema: ``tetherjax risk --schema``).
+        out_dir: folder for ``NAME.nc`` and the PNGs.
+        samples: override the file's sample count.
+        plots: write the PNGs.
+        quiet: no progress on the terminal.
+
+    Returns:
+        ``RiskRun``: the :class:`Risk`, the :class:`Design` (or None) and the ``paths``
+            written.
+
+    Raises:
+        RiskFileError: a bad file, one line naming it and the key.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import tetherjax as tj
+        >>> folder = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (folder / "r.toml").write_text('name = "r"\\nsamples = 20000\\n[inputs.lam]\\n'
+        ...                                    'distribution = "uniform"\\nlow = 1e-5\\nhigh = 3e-5\\n')
+        >>> run = tj.run_risk_file(folder / "r.toml", folder, plots=False, quiet=True)
+        >>> print(f"P = {run.risk.probability:.3f}", [p.name for p in run.paths])
+        P = 0.398 ['r.nc']
+    """
     import jax
 
     from .._output.progress import Progress
@@ -428,9 +467,8 @@ def summary(run: RiskRun) -> str:
         lines.append(f"  margin λ*/λ: median {q[1]:.4g}, 5-95 % [{q[0]:.4g}, {q[2]:.4g}] "
                      f"(first {r.margin.size:,} samples)")
     if r.method == "importance":
-        lines.append("  design point: " + ", ".join(with_unit(f"{k} = {v:.6g}", unit_of(k))
-                                                 for k, v in r.design_point.items())
-                     f" (β = {r.beta:.3f})")
+        point = ", ".join(with_unit(f"{k} = {v:.6g}", unit_of(k)) for k, v in r.design_point.items())
+        lines.append(f"  design point: {point} (β = {r.beta:.3f})")
     d = run.design
     if d is not None:
         lines.append(

@@ -59,6 +59,12 @@ class Sensitivity:
         smoothed_probability: P_h (Richardson-extrapolated like the gradient).
         bandwidth: h.
         samples: n.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> s = tj.risk_sensitivity({"lam": tj.Uniform(1e-5, 3e-5)}, wrt=["ea_m"], samples=20_000)
+        >>> print(f"dP/d(EA/m) = {s.gradient['ea_m']:.2f} per N/kg")   # a stiffer tether lowers the risk
+        dP/d(EA/m) = -0.06 per N/kg
     """
 
     names: tuple[str, ...]
@@ -165,7 +171,29 @@ def risk_sensitivity(distributions: Mapping[str, Any], fixed: Mapping[str, Any] 
     (``"lam.mu"``, ``"ea_m.high"``).  Smoothed-indicator estimator with bandwidth h
     in ln(λ*/λ), Richardson-extrapolated from h and 2h unless ``richardson=False``
     (module docstring: bias O(h²), O(h⁴) extrapolated; checked against quadrature and
-    common-random-number finite differences in the tests)."""
+    common-random-number finite differences in the tests).
+
+    Args:
+        distributions, fixed, correlation, confidence, chunk_size, system, atmosphere:
+            as for :func:`risk`.
+        wrt: the design inputs θ: fixed fields or distribution parameters.
+        samples: number of samples.
+        key: ``jax.random.key`` (default ``jax.random.key(0)``).
+        bandwidth: h, in ln(λ*/λ).
+        richardson: extrapolate from h and 2h.
+
+    Returns:
+        :class:`Sensitivity` (dP/dθ per unit of θ, with standard errors).
+
+    Raises:
+        RiskInputError: bad input, named.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> s = tj.risk_sensitivity({"lam": tj.Uniform(1e-5, 3e-5)}, wrt=["ea_m"], samples=20_000)
+        >>> print(f"dP/d(EA/m) = {s.gradient['ea_m']:.2f} per N/kg")   # a stiffer tether lowers the risk
+        dP/d(EA/m) = -0.06 per N/kg
+    """
     problem = make_problem(distributions, fixed, correlation, system, atmosphere)
     return evaluate(problem, tuple(wrt), None, samples=samples, key=key,
                     bandwidth=bandwidth, confidence=confidence, chunk_size=chunk_size,

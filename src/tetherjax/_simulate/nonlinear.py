@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -88,6 +88,13 @@ class Solution(NamedTuple):
         num_rejected_steps: rejected steps, shape (...).
         valid: True where the input is physical: a steady state exists, the initial
             state, ``t_final`` > 0 and ``ts`` are finite.  Elsewhere every array is NaN.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                                    # unstable: the swing grows
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> print(sol.ts.shape, sol.deviation.shape, bool(sol.slack))
+        (201,) (201, 4) False
     """
 
     ts: jax.Array
@@ -106,7 +113,21 @@ class Solution(NamedTuple):
 
 def result_message(code: int) -> str:
     """The name of a diffrax result code, e.g. ``"successful"``, ``"event_occurred"``
-    or ``"max_steps_reached"``."""
+    or ``"max_steps_reached"``.
+
+    Args:
+        code: ``Solution.result`` (an int).
+
+    Returns:
+        The result's name.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                                    # unstable: the swing grows
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> tj.result_message(int(sol.result))
+        'successful'
+    """
     import diffrax
 
     for name, item in diffrax.RESULTS._name_to_item.items():  # noqa: SLF001
@@ -225,7 +246,7 @@ def _initial_kernel(basis: ModalBasis, amplitude, phase):
 
 
 def initial_from_mode(
-    p: Params, mode: int | str = "least_stable", amplitude=1.0, phase=0.0
+    p: Params, mode: int | str = "least_stable", amplitude: Any = 1.0, phase: Any = 0.0
 ) -> jax.Array:
     """A state on the linear eigenmode ``mode``: the steady state plus Re(c v) with v
     the eigenvector of :func:`tetherjax.eigenmodes`.
@@ -243,6 +264,15 @@ def initial_from_mode(
 
     Returns:
         State (X, Z, Ẋ, Ż) of shape ``p.shape + (4,)`` (SI); NaN where no steady state.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> x0 = tj.initial_from_mode(p, amplitude=1.0)              # 1-m swing on the unstable mode
+        >>> eq = tj.equilibrium(p)
+        >>> print(x0.shape, f"{float(tj.mode_amplitude(p, (x0 - jnp.array([eq.X, eq.Z, 0.0, 0.0]))[None])[0]):.6f} m")
+        (4,) 1.000000 m
     """
     return _initial_kernel(
         modal_basis(p, mode),
@@ -252,9 +282,26 @@ def initial_from_mode(
 
 
 @jax.jit
-def initial_from_offset(p: Params, offset) -> jax.Array:
+def initial_from_offset(p: Params, offset: Any) -> jax.Array:
     """The steady state plus an arbitrary ``offset`` (x, z, ẋ, ż) (m, m/s), shape
-    (..., 4) broadcasting with ``p.shape + (4,)``."""
+    (..., 4) broadcasting with ``p.shape + (4,)``.
+
+    Args:
+        p: parameters.
+        offset: (x, z, ẋ, ż) from the steady state (m, m/s), shape ``(..., 4)``.
+
+    Returns:
+        The state (X, Z, Ẋ, Ż) (m, m/s), shape ``p.shape + (4,)`` broadcast with ``offset``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> x0 = tj.initial_from_offset(p, jnp.array([1.0, 0.0, 0.0, 0.0]))   # 1 m above the steady state
+        >>> eq = tj.equilibrium(p)
+        >>> print(f"{float(x0[0] - eq.X):.1f} m")
+        1.0 m
+    """
     ys = steady_state_vector(p.broadcast())
     offset = jnp.asarray(offset, dtype=jnp.float64)
     shape = jnp.broadcast_shapes(ys.shape, offset.shape)
@@ -272,7 +319,7 @@ def _mode_amplitude_kernel(basis: ModalBasis, deviation: jax.Array) -> jax.Array
     return 2.0 * jnp.abs(q_j) * _ellipse_semi_major(v[..., :2])[..., None]
 
 
-def mode_amplitude(p: Params, deviation: jax.Array, mode: int | str = "least_stable"):
+def mode_amplitude(p: Params, deviation: jax.Array, mode: int | str = "least_stable") -> jax.Array:
     """Amplitude (m) of one linear mode in a deviation from the steady state.
 
     The deviation is expanded on the eigenvectors, dy = Σ_k q_k v_k (complex modal
@@ -289,6 +336,15 @@ def mode_amplitude(p: Params, deviation: jax.Array, mode: int | str = "least_sta
 
     Returns:
         Semi-major axis (m), shape ``S + (n,)``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> eq = tj.equilibrium(p)
+        >>> deviation = tj.initial_from_mode(p, amplitude=2.5) - jnp.array([eq.X, eq.Z, 0.0, 0.0])
+        >>> tj.mode_amplitude(p, deviation[None]).round(6)           # shape (n, 4) in, (n,) out
+        Array([2.5], dtype=float64)
     """
     deviation = jnp.asarray(deviation, dtype=jnp.float64)
     return _mode_amplitude_kernel(modal_basis(p, mode, deviation.shape[:-2]), deviation)
@@ -304,7 +360,7 @@ def _linear_response_kernel(basis: ModalBasis, deviation0, ts):
     return jnp.real(jnp.einsum("...ij,...nj->...ni", basis.vectors, q0[..., None, :] * growth))
 
 
-def linear_response(p: Params, deviation0, ts) -> jax.Array:
+def linear_response(p: Params, deviation0: Any, ts: Any) -> jax.Array:
     """The linearized motion, Eqs. (15)-(16), from ``deviation0`` at t = 0:
 
         dy(t) = exp(A t) dy0 = V diag(e^{s_k t}) V⁻¹ dy0,
@@ -320,6 +376,17 @@ def linear_response(p: Params, deviation0, ts) -> jax.Array:
 
     Returns:
         Deviation at ``ts``, shape ``S + (n, 4)`` (NaN where no steady state).
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> ts = jnp.array([0.0, 1000.0])
+        >>> dev = tj.linear_response(p, jnp.array([1.0, 0.0, 0.0, 0.0]), ts)
+        >>> dev.shape
+        (2, 4)
+        >>> print(dev[0].round(12))
+        [ 1.  0. -0. -0.]
     """
     deviation0 = jnp.asarray(deviation0, dtype=jnp.float64)
     basis = modal_basis(p, "least_stable", deviation0.shape[:-1])
@@ -485,13 +552,13 @@ def _check_grid(ts: jax.Array, t_final: jax.Array) -> None:
 
 def simulate(
     p: Params,
-    initial,
-    t_final,
+    initial: Any,
+    t_final: Any,
     *,
-    ts=None,
+    ts: Any = None,
     num_points: int = 1001,
-    rtol=1e-9,
-    atol=None,
+    rtol: Any = 1e-9,
+    atol: Any = None,
     solver: str = "tsit5",
     max_steps: int = 200_000,
     stop_on_slack: bool = True,
@@ -533,6 +600,15 @@ def simulate(
 
     Returns:
         :class:`Solution` in SI units.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                                    # unstable: the swing grows
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> print(bool(sol.successful), tj.result_message(int(sol.result)), sol.states.shape)
+        True successful (201, 4)
+        >>> print(f"amplitude grew {float(abs(sol.deviation[-1, :2]).max() / abs(sol.deviation[0, :2]).max()):.2f}-fold")
+        amplitude grew 2.96-fold
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver = {solver!r}: expected one of {SOLVERS}")
@@ -595,7 +671,16 @@ def _simulate_flat(p, y0, t_final, ts, rtol, atol, *, scalar, **options) -> Solu
 
 class GrowthFit(NamedTuple):
     """Least-squares fit log a = log a0 + rate t: ``rate`` (1/s), ``log_a0``, the number
-    of points used and ``valid`` (at least 3 points and a non-degenerate time span)."""
+    of points used and ``valid`` (at least 3 points and a non-degenerate time span).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                                    # unstable: the swing grows
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> fit = tj.measure_growth_rate(sol, p)
+        >>> print(f"measured {float(fit.rate):.5e} 1/s, linear {float(tj.growth_rate(p)):.5e} 1/s")
+        measured 4.14949e-05 1/s, linear 4.14949e-05 1/s
+    """
 
     rate: jax.Array
     log_a0: jax.Array
@@ -670,8 +755,8 @@ def measure_growth_rate(
     *,
     mode: int | str = "least_stable",
     method: str = "mode",
-    max_amplitude=math.inf,
-    t_min=0.0,
+    max_amplitude: Any = math.inf,
+    t_min: Any = 0.0,
 ) -> GrowthFit:
     """Growth rate (1/s) of the swinging measured from a nonlinear trajectory.
 
@@ -694,6 +779,18 @@ def measure_growth_rate(
         method: ``"mode"`` or ``"peaks"``.
         max_amplitude: upper limit (m) of the amplitudes used in the fit.
         t_min: start (s) of the fit window.
+
+    Returns:
+        :class:`GrowthFit` ``(rate, log_a0, count, valid)``, of the batch shape of
+            ``sol``.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                                    # unstable: the swing grows
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> fit = tj.measure_growth_rate(sol, p)
+        >>> print(f"measured {float(fit.rate):.5e} 1/s, linear {float(tj.growth_rate(p)):.5e} 1/s")
+        measured 4.14949e-05 1/s, linear 4.14949e-05 1/s
     """
     if method not in ("mode", "peaks"):
         raise ValueError(f"method = {method!r}: expected 'mode' or 'peaks'")
@@ -712,7 +809,15 @@ class GrowthComparison(NamedTuple):
     """Linear against nonlinear growth rate of the least stable mode, per point:
     ``linear`` Re s and ``nonlinear`` (measured) rates (1/s), their
     ``relative_difference``, the mode's angular ``frequency`` |Im s| (rad/s), the
-    duration ``t_final`` (s) of the run, and ``valid``."""
+    duration ``t_final`` (s) of the run, and ``valid``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> cmp = tj.compare_growth_rates(tj.Params.paper(), num_points=201)
+        >>> print(f"linear {float(cmp.linear):.5e}, nonlinear {float(cmp.nonlinear):.5e} 1/s")
+        linear 4.14949e-05, nonlinear 4.14949e-05 1/s
+    """
 
     linear: jax.Array
     nonlinear: jax.Array
@@ -725,11 +830,11 @@ class GrowthComparison(NamedTuple):
 def compare_growth_rates(
     p: Params,
     *,
-    amplitude=0.1,
-    t_final=None,
-    periods=8.0,
+    amplitude: Any = 0.1,
+    t_final: Any = None,
+    periods: Any = 8.0,
     num_points: int = 401,
-    rtol=1e-10,
+    rtol: Any = 1e-10,
     method: str = "mode",
 ) -> GrowthComparison:
     """For each parameter point, the linear growth rate of the least stable mode
@@ -743,9 +848,26 @@ def compare_growth_rates(
     only ~1.5 % over the run: the mode projection needs no visible decay.  (Not jitted as
     a whole, so that its simulation shares the compiled kernel of :func:`simulate`.)
 
+
+    Args:
+        p: parameters; every point is one run.
+        amplitude: initial semi-major axis on the least stable mode (m).
+        t_final: duration of each run (s); default ``periods`` periods of the mode.
+        periods: the default duration, in periods 2π/ω_j of the mode.
+        num_points: output samples per run.
+        rtol: relative tolerance of the integration.
+        method: how the nonlinear rate is measured, as in :func:`measure_growth_rate`.
+
     Returns:
         :class:`GrowthComparison`; ``relative_difference`` = (nonlinear - linear) /
         |linear|.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> cmp = tj.compare_growth_rates(tj.Params.paper(), num_points=201)
+        >>> print(f"linear {float(cmp.linear):.5e}, nonlinear {float(cmp.nonlinear):.5e} 1/s")
+        linear 4.14949e-05, nonlinear 4.14949e-05 1/s
     """
     p = broadcast_params(p)
     value, _ = _chosen(modal_basis(p, "least_stable"))
@@ -784,6 +906,13 @@ def jacobi_change(p: Params, deviation: jax.Array) -> jax.Array:
 
     Returns:
         ΔE (J/kg = m²/s²), shape ``S + (n,)``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper(rho_cds_m=0.0)                      # no drag: the integral is conserved
+        >>> print(tj.jacobi_change(p, jnp.array([[1.0, 0.0, 0.0, 0.0]])).round(6))   # J/kg, shape (n,)
+        [9.8e-05]
     """
     p = broadcast_params(p, deviation.shape[:-2])
     eq = equilibrium(p)
@@ -804,7 +933,24 @@ def jacobi_change(p: Params, deviation: jax.Array) -> jax.Array:
 def tolerance_check(sol: Solution, tight: Solution) -> jax.Array:
     """Integration-error estimate: the largest position difference between a run and a
     rerun at tighter tolerances, relative to the largest position deviation, over the
-    output times both have (shape: the batch shape)."""
+    output times both have (shape: the batch shape).
+
+    Args:
+        sol: a run from :func:`simulate`.
+        tight: the same run at tighter tolerances (e.g. ``rtol`` / 100).
+
+    Returns:
+        The relative difference (dimensionless), of the batch shape.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> x0 = tj.initial_from_mode(p)
+        >>> sol = tj.simulate(p, x0, 5 * 5325.0, num_points=201)
+        >>> tight = tj.simulate(p, x0, 5 * 5325.0, num_points=201, rtol=1e-11)
+        >>> print(float(tj.tolerance_check(sol, tight)) < 1e-6)
+        True
+    """
     both = jnp.isfinite(sol.deviation[..., 0]) & jnp.isfinite(tight.deviation[..., 0])
     diff = position_amplitude(sol.deviation - tight.deviation)
     size = position_amplitude(tight.deviation)
@@ -831,6 +977,14 @@ class Departure(NamedTuple):
         smoothed: its geometric mean over one period centred on each time (m; NaN
             within half a period of the ends); the amplitudes reported above are these.
         predicted: the linear prediction at every output time (m), NumPy array.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> d = tj.linear_departure(sol, p)                          # 5 orbits: still linear
+        >>> print(d.t_rate, f"{d.linear_rate:.4e}")
+        nan 4.1495e-05
     """
 
     t_rate: float
@@ -853,6 +1007,25 @@ def linear_departure(
     grid that resolves the mode's period.  The local rate averages over one period of
     the mode so that the harmonics the nonlinearity adds drop out; the first and last
     period have no full window and are NaN.
+
+    Args:
+        sol: one run from :func:`simulate` (no batch axes), started on ``mode``.
+        p: its parameters (scalar).
+        mode: the linear mode it started on, as in :func:`initial_from_mode`.
+        tolerance: relative departure of the local rate (and of the amplitude from the
+            linear prediction) that counts as leaving the linear theory (0.1: 10 %).
+
+    Returns:
+        :class:`Departure` (Python floats; NaN where the run stays linear, as in a
+            short run).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> sol = tj.simulate(p, tj.initial_from_mode(p, amplitude=1.0), 5 * 5325.0, num_points=201)
+        >>> d = tj.linear_departure(sol, p)                          # 5 orbits: still linear
+        >>> print(d.t_rate, f"{d.linear_rate:.4e}")
+        nan 4.1495e-05
     """
     if sol.ts.ndim != 1:
         raise ValueError("linear_departure takes a single trajectory (no batch axes)")

@@ -136,9 +136,23 @@ def dimensionless_polynomial(p: Params) -> Polynomial:
 def characteristic_polynomial(p: Params) -> jax.Array:
     """Coefficients of det(s I - A) in SI units, highest power first.
 
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
     Returns:
         Array of shape ``p.shape + (5,)``: ``[1, a3 ω, a2 ω², a1 ω³, a0 ω⁴]``
         (1, 1/s, ..., 1/s⁴), comparable with ``numpy.poly(state_matrix(p))``.
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> coeffs = tj.characteristic_polynomial(p)
+        >>> coeffs.shape
+        (5,)
+        >>> print(np.allclose(coeffs, np.poly(tj.state_matrix(p)), rtol=1e-9))
+        True
     """
     p = p.broadcast()
     a = dimensionless_polynomial(p)

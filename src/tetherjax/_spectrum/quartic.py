@@ -289,6 +289,16 @@ def eigenvalues(p: Params, out: jax.Array | None = None) -> jax.Array:
         Complex array of shape ``p.shape + (4,)`` (1/s): the fast (mostly radial) mode's
         pair, then the slow (mostly along-track) mode's, each with its root of positive
         imaginary part first.  NaN where no steady state exists.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> for s in tj.eigenvalues(tj.Params.paper()):
+        ...     print(f"{complex(s):.6e}")
+        ...
+        -5.248391e-05+1.416267e-02j
+        -5.248391e-05-1.416267e-02j
+        4.149491e-05+2.234424e-03j
+        4.149491e-05-2.234424e-03j
     """
     if traced((p, out)):
         return _eigenvalues(p)
@@ -384,7 +394,19 @@ def _growth_rate_first(p: Params) -> tuple[jax.Array, jax.Array]:
 @two_stage(_growth_rate_first, _growth_rate)
 def growth_rate(p: Params) -> jax.Array:
     """Largest real part of the eigenvalues (1/s): positive means the swinging grows.
-    NaN where no steady state exists."""
+    NaN where no steady state exists.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
+    Returns:
+        Array of shape ``p.shape`` (1/s).
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> print(f"{float(tj.growth_rate(tj.Params.paper())):.6e} 1/s")   # > 0: the swing grows
+        4.149491e-05 1/s
+    """
 
 
 class LeastStableMode(NamedTuple):
@@ -409,7 +431,21 @@ def _least_stable_mode_first(p: Params) -> tuple[LeastStableMode, jax.Array]:
 
 @two_stage(_least_stable_mode_first, _least_stable_mode)
 def least_stable_mode(p: Params) -> LeastStableMode:
-    """Growth rate and frequency of the least stable mode (NaN where invalid)."""
+    """Growth rate and frequency of the least stable mode (NaN where invalid).
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
+    Returns:
+        ``LeastStableMode(growth_rate, frequency)``: the largest real part (1/s) and
+            that mode's angular frequency |Im s| (rad/s), each of shape ``p.shape``.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> mode = tj.least_stable_mode(tj.Params.paper())
+        >>> print(f"growth {float(mode.growth_rate):.4e} 1/s at {float(mode.frequency):.4e} rad/s")
+        growth 4.1495e-05 1/s at 2.2344e-03 rad/s
+    """
 
 
 def _unit_phase(u: jax.Array) -> jax.Array:
@@ -446,10 +482,23 @@ def eigenvectors_for(a: jax.Array, vals: jax.Array) -> jax.Array:
 def eigenmodes(p: Params) -> tuple[jax.Array, jax.Array]:
     """Eigenvalues and eigenvectors of the state matrix of Eqs. (15)-(16).
 
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
     Returns:
         ``(values, vectors)``: values of shape ``p.shape + (4,)`` (1/s) ordered as by
         :func:`eigenvalues`; vectors of shape ``p.shape + (4, 4)``, column j belonging to
         values[..., j], components (x, z, ẋ, ż), unit 2-norm, x real and non-negative.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> values, vectors = tj.eigenmodes(tj.Params.paper())
+        >>> values.shape, vectors.shape
+        ((4,), (4, 4))
+        >>> x, z = tj.note_mode_shape(vectors)          # Table 1's normalisation
+        >>> print(f"slow mode: s = {complex(values[2]):.4e}, x = {float(x[2].real):.4f}")
+        slow mode: s = 4.1495e-05+2.2344e-03j, x = 0.1315
     """
     vals = eigenvalues(p)
     return vals, eigenvectors_for(state_matrix(p), vals)
@@ -465,6 +514,13 @@ def note_mode_shape(vectors: jax.Array) -> tuple[jax.Array, jax.Array]:
 
     Returns:
         ``(x, z)``, each of shape (..., 4): x real, z complex.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> _, vectors = tj.eigenmodes(tj.Params.paper())
+        >>> x, z = tj.note_mode_shape(vectors)
+        >>> print(f"{float(x[0].real):.4f} {complex(z[0]):.4f}")       # Table 1: 0.982, 0.0837 + 0.169i
+        0.9820 0.0837+0.1692j
     """
     x = vectors[..., 0, :]
     z = vectors[..., 1, :]

@@ -159,6 +159,18 @@ def boundary_function(p: Params) -> jax.Array:
     float64's range at extremes (stiff tethers, EA/m above ~1e150 N/kg at the Note's
     other values: ±inf, the sign kept; drag weaker than ~1e-160 1/m: 0), where
     :func:`is_stable` and :func:`stability_interval`, on the scaled form, stay exact.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
+    Returns:
+        Δ3, dimensionless, of shape ``p.shape``.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(float(tj.boundary_function(p)) < 0, bool(tj.is_stable(p)))   # Δ3 < 0: unstable
+        True False
     """
     form, lam, _, _, delta3 = _at_lambda(lambda_form(p), p.lam)
     ok = form.valid & lam_in_range(lam)
@@ -172,9 +184,19 @@ def is_stable(p: Params) -> jax.Array:
     """Exact asymptotic stability of the linearized motion, Eqs. (15)-(16), by the
     Routh-Hurwitz conditions of the characteristic polynomial (no eigen-decomposition).
 
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together.
+
     Returns:
         Boolean array of shape ``p.shape``; False wherever no steady state exists or an
         input is NaN, infinite or non-physical.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> print(tj.is_stable(tj.Params.paper(lam=jnp.array([1e-5, 1.5e-4]))))
+        [ True False]
     """
     shapes = {jnp.shape(x) for x in p.tree_flatten()[0]} - {()}
     if len(shapes) > 1:
@@ -232,6 +254,19 @@ def stability_interval(p: Params) -> StabilityInterval:
 
     Δ3(λ) > 0 between the two real roots of the quadratic; a0 > 0 above -α0/β0; and
     a1 > 0 below -α1/β1.  The interval is clipped to λ >= 0.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together. ``p.lam`` is ignored.
+
+    Returns:
+        ``StabilityInterval(lo, hi, nonempty)``: λ (1/m) is stable for lo < λ < hi;
+            NaN bounds and ``nonempty`` False where no λ >= 0 is.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> lo, hi, nonempty = tj.stability_interval(tj.Params.paper())
+        >>> print(f"stable for {float(lo):g} < λ < {float(hi):.6e} 1/m: {bool(nonempty)}")
+        stable for 0 < λ < 2.199642e-05 1/m: True
     """
     lo, hi, ok = interval_from_form(lambda_form(p))
     shape = p.shape
@@ -252,6 +287,21 @@ def lambda_crit(p: Params) -> jax.Array:
     module docstring), in closed form, hence differentiable with respect to every other
     field (``jax.grad``, ``jax.jacfwd``).  NaN where no steady state exists or no
     λ >= 0 is stable (for instance without drag, ρ_s C_D S/m = 0, nothing damps).
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together. ``p.lam`` is ignored.
+
+    Returns:
+        λ* (1/m), shape ``p.shape``.
+
+    Examples:
+        >>> import jax
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(f"λ* = {float(tj.lambda_crit(p)):.6e} 1/m")
+        λ* = 2.199642e-05 1/m
+        >>> print(f"dλ*/d(EA/m) = {float(jax.grad(tj.lambda_crit)(p).ea_m):.4e} (1/m)/(N/kg)")
+        dλ*/d(EA/m) = 1.1449e-06 (1/m)/(N/kg)
     """
     return stability_interval(p).hi
 
@@ -264,6 +314,18 @@ def lambda_crit_approx(p: Params) -> jax.Array:
 
     derived with ε << 1 and l0/R << 1.  ``p.lam`` is ignored.  NaN where no steady
     state exists.
+
+    Args:
+        p: parameters (:class:`Params`); fields broadcast together. ``p.lam`` is ignored.
+
+    Returns:
+        The right-hand side of Eq. (21) (1/m), shape ``p.shape``.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()
+        >>> print(f"Eq. (21): {float(tj.lambda_crit_approx(p)):.6e} 1/m, exact {float(tj.lambda_crit(p)):.6e} 1/m")
+        Eq. (21): 2.246543e-05 1/m, exact 2.199642e-05 1/m
     """
     shape = p.shape
     p = p.replace(lam=0.0).broadcast()

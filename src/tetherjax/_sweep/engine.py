@@ -119,6 +119,24 @@ def sweep(
 
         Global attributes record the fixed parameters (``fixed_<field>``, and
         ``fixed_parameters`` as text), the swept fields and the tetherjax version.
+
+    Raises:
+        ValueError: an axis or fixed value outside its field's range, an unknown field
+            or quantity (one line naming it).
+        StoreMismatchError: ``store`` holds another sweep's results.
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> ds = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4), "ea_m": np.array([5.0, 20.0, 200.0])},
+        ...               quantities=["stable", "growth_rate"], quiet=True)
+        >>> dict(ds.sizes)
+        {'lam': 4, 'ea_m': 3}
+        >>> print(ds.stable.values)
+        [[ True  True  True]
+         [False  True  True]
+         [False False  True]
+         [False False False]]
     """
     if model is not None:
         # A user's model (tetherjax.Model): its own per-point kernel, in bounded

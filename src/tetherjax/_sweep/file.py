@@ -201,7 +201,29 @@ def load_sweep_file(path: str | Path, *, allow_import: bool = False) -> SweepSpe
     module.  By default (False) a file may only name a registered model (the
     ``tetherjax.models`` entry points, the shipped models included), so that reading
     a file from someone else runs no code of theirs; see "Files from others" in the
-    schema."""
+    schema.
+
+    Args:
+        path: the sweep file (TOML; its schema: ``tetherjax sweep --schema``).
+        allow_import: let a ``model = "package.module:attribute"`` import that module.
+
+    Returns:
+        The validated sweep (``name``, ``axes``, ``fixed``, ``quantities``, ``plot``, ...).
+
+    Raises:
+        SweepFileError: one line naming the file, the key and what is allowed, for any
+            mistake in the file (including a grid on which no point can have a steady state).
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import tetherjax as tj
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "s.toml"
+        >>> _ = path.write_text('name = "s"\\n[axes.lam]\\nstart = 1e-6\\nstop = 1e-3\\nnum = 4\\n'
+        ...                     '[fixed]\\nea_m = 50.0\\n')
+        >>> spec = tj.load_sweep_file(path)
+        >>> print(spec.name, list(spec.axes), spec.fixed)
+        s ['lam'] {'ea_m': 50.0}
+    """
     path = Path(path)
     text, data = _read(path)
     kind = _sweep_kind(data)
@@ -656,6 +678,36 @@ def run_sweep_file(
     The Dataset's attributes carry the sweep's name, the file's path and its whole
     text, beside the fixed parameters and the tetherjax version (see
     :func:`tetherjax.sweep`), so that a result file says how it was made.
+
+    Args:
+        path: the sweep file.
+        out_dir: folder for ``NAME.nc`` and ``NAME.png`` (made if missing; files of the same
+            name are replaced atomically once the new ones are complete).
+        quiet: no progress on the terminal.
+        chunk_size: grid points per block (bounds memory; results do not depend on it).
+        store: a Zarr store ``PATH.zarr`` to write the results to, block by block (resumable).
+        devices: number of local JAX devices to use (default: all).
+        allow_import: as for :func:`load_sweep_file`.
+
+    Returns:
+        ``SweepRun``: the ``dataset``, the paths written (``nc_path``, ``png_path``; no
+            PNG for a physical sweep over presets only), the seconds it took and, with a
+            store, the points this run computed.
+
+    Raises:
+        SweepFileError: a bad file or output folder.
+        StoreMismatchError: ``store`` holds another sweep's results.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import tetherjax as tj
+        >>> folder = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (folder / "s.toml").write_text('name = "s"\\nquantities = ["stable"]\\n'
+        ...                                    '[axes.lam]\\nstart = 1e-6\\nstop = 1e-3\\nnum = 4\\n'
+        ...                                    '[axes.ea_m]\\nvalues = [5.0, 20.0, 200.0]\\n')
+        >>> run = tj.run_sweep_file(folder / "s.toml", folder / "out", quiet=True)
+        >>> print(run.nc_path.name, run.png_path.name, dict(run.dataset.sizes))
+        s.nc s.png {'lam': 4, 'ea_m': 3}
     """
     from .engine import sweep
 
@@ -767,7 +819,8 @@ def summary(run: SweepRun, name: str | None = None) -> str:
     # of the time, so the rate is a lower bound) and writing, each on its own.
     if run.points_computed == 0 and run.store is not None:
         # A resumed store with nothing left: no rate to report (it would read 0 points/s).
-        text = (f"  nothing to compute: all {status.n_blocks:,} blocks were already done"
+        text = (f"  nothing to compute: every block ({status.n_done:,} of {status.n_blocks:,}) "
+                "was already done"
                 if status.complete else "  this run computed no point (the missing blocks "
                 "are other processes')") + f" (checked in {run.seconds:.2f} s)"
     else:

@@ -106,12 +106,33 @@ XLA_BYTES_PER_POINT = {True: 350.0, False: 3.0}
 
 class StoreMismatchError(ValueError):
     """The store at PATH was made from another sweep (or changed after it was made);
-    its results cannot be mixed."""
+    its results cannot be mixed.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> try:
+        ...     tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 5)}, quantities=["stable"], quiet=True, store=store)
+        ... except tj.StoreMismatchError as exc:
+        ...     print(type(exc).__name__)
+        ...
+        StoreMismatchError
+    """
 
 
 class StoreIntegrityWarning(UserWarning):
     """A store opened by :func:`open_store` differs from what tetherjax wrote (or
-    cannot be verified): its numbers may be wrong.  The message names each difference."""
+    cannot be verified): its numbers may be wrong.  The message names each difference.
+
+    Examples:
+        >>> import warnings
+        >>> import tetherjax as tj
+        >>> issubclass(tj.StoreIntegrityWarning, UserWarning)
+        True
+    """
 
 
 # --------------------------------------------------------------------------- spec
@@ -511,6 +532,16 @@ class StoreVerification:
         manifest: False for a store made before manifests (its metadata cannot be
             verified; ``changed`` then covers only its coordinates' values and its
             consolidated metadata's presence).
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> result = tj.verify_store(store)
+        >>> print(result.ok, result.complete, result.bad, result.changed)
+        True True {} ()
     """
 
     path: Path
@@ -566,7 +597,28 @@ def verify_store(path: str | os.PathLike[str]) -> StoreVerification:
     Returns a :class:`StoreVerification` naming the bad blocks and each difference;
     the store is not changed (a resumed sweep computes the bad blocks again, and
     refuses a store whose metadata or coordinates changed).  Raises
-    :class:`StoreMismatchError` if PATH is not a tetherjax sweep store."""
+    :class:`StoreMismatchError` if PATH is not a tetherjax sweep store.
+
+    Args:
+        path: the store, as given to ``sweep(..., store=)``.
+
+    Returns:
+        :class:`StoreVerification`: ``ok`` when no block is bad and nothing differs;
+            ``bad``, ``missing``, ``stray`` and ``changed`` name what does.
+
+    Raises:
+        StoreMismatchError: ``path`` is not a tetherjax sweep store.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> result = tj.verify_store(store)
+        >>> print(result.ok, result.complete, result.bad, result.changed)
+        True True {} ()
+    """
     path = Path(path)
     if not (path / DONE).is_dir():
         raise StoreMismatchError(f"{path} is not a tetherjax sweep store")
@@ -591,7 +643,30 @@ def open_store(path: str | os.PathLike[str], *, check_chunks: bool = False) -> "
 
     Raises :class:`StoreMismatchError` if PATH is not a tetherjax sweep store, and
     ValueError (one line, naming the store and the first difference) if xarray
-    cannot open it."""
+    cannot open it.
+
+    Args:
+        path: the store.
+        check_chunks: also check every chunk file against its block's CRC-32 (reads it all).
+
+    Returns:
+        The store as a lazy :class:`xarray.Dataset` (close it, or use ``with``).
+
+    Raises:
+        StoreMismatchError: ``path`` is not a tetherjax sweep store.
+        ValueError: xarray cannot open it (one line naming the first difference).
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> with tj.open_store(store, check_chunks=True) as ds:
+        ...     print(ds.stable.values)
+        ...
+        [ True  True False False]
+    """
     import warnings
 
     path = Path(path)
@@ -638,7 +713,18 @@ def _open_dataset(path: Path, changed: Sequence[str] = ()) -> "xr.Dataset":
 
 @dataclasses.dataclass(frozen=True)
 class StoreStatus:
-    """What a store holds: blocks in all and done, and the counts of the done ones."""
+    """What a store holds: blocks in all and done, and the counts of the done ones.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> status = tj.store_status(store)
+        >>> print(status.n_done, status.n_blocks, status.complete, status.points_done)
+        1 1 True 4
+    """
 
     path: Path
     n_blocks: int
@@ -661,7 +747,28 @@ def points_done_by(path: str | os.PathLike[str], index: int, count: int) -> int:
 
 def store_status(path: str | os.PathLike[str]) -> StoreStatus:
     """Read a store's progress from its markers (without reading its data; stray
-    and unparseable markers do not count, :func:`verify_store` checks the data)."""
+    and unparseable markers do not count, :func:`verify_store` checks the data).
+
+    Args:
+        path: the store, as given to ``sweep(..., store=)``.
+
+    Returns:
+        :class:`StoreStatus`: blocks in all and done, points done and the counts of
+            valid and stable points among them; ``complete`` when every block is done.
+
+    Raises:
+        StoreMismatchError: ``path`` is not a tetherjax sweep store.
+
+    Examples:
+        >>> import pathlib, tempfile
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> store = pathlib.Path(tempfile.mkdtemp()) / "s.zarr"
+        >>> _ = tj.sweep({"lam": np.geomspace(1e-6, 1e-3, 4)}, quantities=["stable"], quiet=True, store=store)
+        >>> status = tj.store_status(store)
+        >>> print(status.n_done, status.n_blocks, status.complete, status.points_done)
+        1 1 True 4
+    """
     path = Path(path)
     blocks, full, outer = _layout(path)
     done = _done(path).values()
@@ -888,7 +995,16 @@ def _probe_write(axes: dict[str, np.ndarray], plan, block: tuple[int, ...], host
 
 @dataclasses.dataclass(frozen=True)
 class DryRun:
-    """What a sweep would do, without doing it (``tetherjax sweep --dry-run``)."""
+    """What a sweep would do, without doing it (``tetherjax sweep --dry-run``).
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> plan = tj.dry_run({"lam": np.geomspace(1e-6, 1e-3, 1000), "ea_m": np.geomspace(1, 1e3, 1000)},
+        ...                   probe=False)
+        >>> print(plan.n_points, plan.n_chunks, plan.shape)
+        1000000 4 {'lam': 1000, 'ea_m': 1000}
+    """
 
     shape: dict[str, int]
     n_points: int
@@ -946,7 +1062,25 @@ def dry_run(
     time from a timed probe unless ``probe`` is False: one step of the compiled
     kernel (D chunks, after a first call that compiles it), plus, with a store, the
     time to copy out and write one block (into a throwaway store), times D.  Memory
-    is estimated from :data:`RUNTIME_MIB` and :data:`XLA_BYTES_PER_POINT`."""
+    is estimated from :data:`RUNTIME_MIB` and :data:`XLA_BYTES_PER_POINT`.
+
+    Args:
+        axes, fixed, quantities, chunk_size, store, devices: as for :func:`sweep`.
+        probe: time one compiled step (False: sizes only, nothing compiled).
+        inputs: as for :func:`sweep` (physical axes).
+
+    Returns:
+        :class:`DryRun`: grid shape, points, chunks, devices, estimated memory and
+            (with ``probe``) time; ``text()`` formats it as ``tetherjax sweep --dry-run`` does.
+
+    Examples:
+        >>> import numpy as np
+        >>> import tetherjax as tj
+        >>> plan = tj.dry_run({"lam": np.geomspace(1e-6, 1e-3, 1000), "ea_m": np.geomspace(1, 1e3, 1000)},
+        ...                   probe=False)
+        >>> print(plan.n_points, plan.n_chunks, plan.shape)
+        1000000 4 {'lam': 1000, 'ea_m': 1000}
+    """
     from .sharding import process_info, resolve_devices
 
     axes, fixed_values, wanted, bound = _check_inputs(axes, fixed, quantities, inputs)

@@ -7,6 +7,14 @@
   equilibrium from a guess): the generic path's reference check against the fast path.
 - :data:`reel`: the Note's system with a tension-controlling tether reel (a fifth,
   first-order actuator state); see :mod:`tetherjax.models.reel`.
+
+Examples:
+    >>> import tetherjax as tj
+    >>> tj.models.reel.names
+    ('lam', 'ea_m', 'rho_cds_m', 'radius', 'omega', 'omega_earth', 'l0', 'k_l', 'k_v', 'tau')
+    >>> p = tj.models.reel.params(lam=1.5e-4, k_v=100.0)   # the Note's unstable case, reel damping on
+    >>> print(bool(tj.models.reel.is_stable(p)), bool(tj.is_stable(tj.Params.paper())))
+    True False
 """
 
 from .note import note as note
