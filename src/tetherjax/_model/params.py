@@ -16,51 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-FIELDS: tuple[str, ...] = ("lam", "ea_m", "rho_cds_m", "radius", "omega", "omega_earth", "l0")
-"""Names of the :class:`Params` fields, in order."""
-
-UNITS: dict[str, str] = {
-    "lam": "1/m",
-    "ea_m": "N/kg",
-    "rho_cds_m": "1/m",
-    "radius": "m",
-    "omega": "1/s",
-    "omega_earth": "1/s",
-    "l0": "m",
-}
-"""SI unit of each field."""
-
-LONG_NAMES: dict[str, str] = {
-    "lam": "density gradient λ = -d ln ρ / dh",
-    "ea_m": "tether stiffness per subsatellite mass EA/m",
-    "rho_cds_m": "drag parameter ρ_s C_D S / m",
-    "radius": "orbit radius R of the main satellite",
-    "omega": "orbital rate ω",
-    "omega_earth": "Earth's (and the atmosphere's) rotation rate Ω",
-    "l0": "unstretched tether length l0",
-}
-"""What each field means, for labels and messages."""
-
-SYMBOLS: dict[str, str] = {
-    "lam": "λ",
-    "ea_m": "EA/m",
-    "rho_cds_m": "ρ_s C_D S/m",
-    "radius": "R",
-    "omega": "ω",
-    "omega_earth": "Ω",
-    "l0": "l0",
-}
-
-PAPER: dict[str, float] = {
-    "lam": 1.5e-4,
-    "ea_m": 20.0,
-    "rho_cds_m": 2e-9,
-    "radius": 6.6e6,
-    "omega": 1.18e-3,
-    "omega_earth": 7e-5,
-    "l0": 1e5,
-}
-"""The Note's numeric example (115 km, 500 kg, S = 10 m², C_D = 2.2, 1.2-mm tether)."""
+from .fields import FIELDS, LONG_NAMES, PAPER, SYMBOLS, UNITS  # noqa: F401  (re-exported)
 
 # Allowed range of each field on its own: (low, high, low_inclusive).  The coupled
 # conditions (a tether that can hold the gravity-gradient load, Ω < ω, a trailing
@@ -77,12 +33,32 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
 
 
 class ParameterError(ValueError):
-    """A non-physical parameter value given to a scalar front end."""
+    """A non-physical parameter value given to a scalar front end.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.Params.paper(ea_m=-1.0)
+        ... except tj.ParameterError as exc:
+        ...     print(exc)
+        ...
+        ea_m = -1.0 N/kg (tether stiffness per subsatellite mass EA/m) is outside the allowed range (0, inf) N/kg
+    """
 
 
 class ParameterTypeError(ParameterError, TypeError):
     """A :class:`Params` field that is not a real number or a real array (a string,
-    None, a boolean): refused at construction, naming the field."""
+    None, a boolean): refused at construction, naming the field.
+
+    Examples:
+        >>> import tetherjax as tj
+        >>> try:
+        ...     tj.Params.paper(lam="abc")
+        ... except tj.ParameterTypeError as exc:
+        ...     print(type(exc).__name__, isinstance(exc, tj.ParameterError))
+        ...
+        ParameterTypeError True
+    """
 
 
 def _check_type(name: str, value: Any) -> None:
@@ -152,6 +128,24 @@ class Params:
         omega: orbital rate ω (1/s).
         omega_earth: rotation rate Ω of the Earth and its atmosphere (1/s).
         l0: unstretched tether length l0 (m).
+
+    Raises:
+        ParameterError: a Python-number field outside its range or a system without a
+            steady state, naming the field, its value and the allowed range.
+        ParameterTypeError: a field that is not a real number or array.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> p = tj.Params.paper()                       # the Note's numeric example
+        >>> print(p.lam, p.ea_m, p.rho_cds_m)
+        0.00015 20.0 2e-09
+        >>> grid = tj.Params.paper(lam=jnp.array([1e-5, 1.5e-4])[:, None], ea_m=jnp.array([20.0, 200.0]))
+        >>> grid.shape                                  # fields broadcast together
+        (2, 2)
+        >>> print(tj.is_stable(grid))
+        [[ True  True]
+         [False  True]]
     """
 
     lam: Any
