@@ -1,4 +1,6 @@
-"""Nonlinear equations of motion (1)-(8) of Onoda & Watanabe."""
+"""Nonlinear equations of motion (1)-(8) of Onoda & Watanabe, and the pieces of them
+that every body in the orbit frame shares (the flexible tether of
+:mod:`tetherjax.models.beads` applies them to each of its beads)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,26 @@ import jax.numpy as jnp
 
 from .._equilibrium.steady_state import equilibrium
 from .params import Params
+
+
+def frame_acceleration(x: jax.Array, xd: jax.Array, zd: jax.Array, omega: jax.Array):
+    """Gravity-gradient and Coriolis accelerations in the orbit frame, the left-hand
+    sides of Eqs. (1)-(2) moved to the right (Hill's equations in the orbit plane):
+
+        (2ω Ż + 3ω² X,  -2ω Ẋ)    (m/s²; X, Ẋ, Ż in m and m/s, ω in 1/s)."""
+    return 2.0 * omega * zd + 3.0 * omega**2 * x, -2.0 * omega * xd
+
+
+def airspeed(xd: jax.Array, zd: jax.Array, p: Params) -> jax.Array:
+    """The speed v relative to the co-rotating atmosphere, Eq. (7) (m/s):
+    v² = ((ω - Ω) R + Ż)² + Ẋ²."""
+    v_orbit = (p.omega - p.omega_earth) * p.radius
+    return jnp.sqrt((v_orbit + zd) ** 2 + xd**2)
+
+
+def density_ratio(x: jax.Array, x_s: jax.Array, lam: jax.Array) -> jax.Array:
+    """ρ/ρ_s at the local-vertical offset X, Eq. (18): exp(-λ (X - X_s))."""
+    return jnp.exp(-lam * (x - x_s))
 
 
 def vector_field(t: jax.Array | float, state: jax.Array, p: Params) -> jax.Array:
@@ -36,9 +58,9 @@ def vector_field(t: jax.Array | float, state: jax.Array, p: Params) -> jax.Array
     x_s = equilibrium(p).X
     length = jnp.sqrt(x**2 + z**2)
     tension_m = p.ea_m * (length - p.l0) / p.l0
-    v_orbit = (p.omega - p.omega_earth) * p.radius
-    speed = jnp.sqrt((v_orbit + zd) ** 2 + xd**2)
-    drag_m = 0.5 * p.rho_cds_m * jnp.exp(-p.lam * (x - x_s)) * speed**2
-    xdd = 2.0 * p.omega * zd + 3.0 * p.omega**2 * x - tension_m * x / length - drag_m * xd / speed
-    zdd = -2.0 * p.omega * xd - tension_m * z / length - drag_m
+    speed = airspeed(xd, zd, p)
+    drag_m = 0.5 * p.rho_cds_m * density_ratio(x, x_s, p.lam) * speed**2
+    frame_x, frame_z = frame_acceleration(x, xd, zd, p.omega)
+    xdd = frame_x - tension_m * x / length - drag_m * xd / speed
+    zdd = frame_z - tension_m * z / length - drag_m
     return jnp.stack([xd, zd, xdd, zdd], axis=-1)

@@ -7,8 +7,11 @@
   equilibrium from a guess): the generic path's reference check against the fast path.
 - :data:`reel`: the Note's system with a tension-controlling tether reel (a fifth,
   first-order actuator state); see :mod:`tetherjax.models.reel`.
+- :func:`beads`: the flexible tether, n lumped-mass elastic segments with their own
+  mass and drag (4n states); see :mod:`tetherjax.models.beads`.
 """
 
+from .beads import beads as beads
 from .note import note as note
 from .note import note_newton as note_newton
 from .reel import reel as reel

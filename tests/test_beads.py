@@ -1,0 +1,127 @@
+"""The flexible tether, tetherjax.models.beads: its limits (the Note, the taut string),
+the convergence of λ* with the number of segments, and its refusals.
+
+The references are independent of the engine's spectrum: numpy.linalg.eigvals of the
+model's Jacobian (LAPACK), and the closed-form frequencies of a taut string and of a
+uniform chain of beads."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tetherjax as tj
+from .domain import random_params
+from tetherjax.models import beads
+
+
+def _eigvals(model, p) -> np.ndarray:
+    """LAPACK eigenvalues of the model's Jacobian at its steady state (1/s)."""
+    jac = np.asarray(model.jacobian(p))
+    assert np.isfinite(jac).all()
+    return np.linalg.eigvals(jac)
+
+
+def _by_frequency(w: np.ndarray) -> np.ndarray:
+    return w[np.lexsort((w.imag, np.abs(w)))]
+
+
+def test_one_massless_segment_is_the_note_at_random_points():
+    rng = np.random.default_rng(7)
+    p = random_params(rng, 40)
+    m = beads(1)
+    q = m.params(**{f: jnp.asarray(getattr(p, f)) for f in tj.FIELDS}, mt_m=0.0, rho_cdd_m=0.0)
+    eq, note = m.equilibrium(q), tj.equilibrium(p)
+    assert np.all(np.asarray(eq.valid))
+    np.testing.assert_allclose(np.asarray(eq.state[:, 0]), np.asarray(note.X), rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(eq.state[:, 1]), np.asarray(note.Z), rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(eq.state[:, 2:]), 0.0, atol=1e-12)
+    ours = np.asarray(np.linalg.eigvals(np.asarray(m.jacobian(q))))
+    ref = np.asarray(tj.eigenvalues(p))
+    for a, b in zip(ours, ref):
+        radius = np.max(np.abs(b))
+        np.testing.assert_allclose(np.sort_complex(a), np.sort_complex(b), rtol=0, atol=1e-10 * radius)
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_a_light_drag_free_tether_keeps_the_notes_modes(n):
+    # Beads of 1e-9 of the subsatellite's mass: the Note's four eigenvalues move by
+    # O(1e-9) of the spectral scale; the string modes are far above them.
+    for lam, rho in [(1.5e-4, 2e-9), (2e-5, 2e-9), (1.5e-4, 4e-9)]:
+        p = tj.Params.paper(lam=lam, rho_cds_m=rho)
+        ref = _by_frequency(np.asarray(tj.eigenvalues(p)))
+        m = beads(n)
+        w = _by_frequency(_eigvals(m, m.params(lam=lam, rho_cds_m=rho, mt_m=1e-9, rho_cdd_m=0.0)))
+        scale = np.max(np.abs(ref))
+        np.testing.assert_allclose(w[:4], ref, rtol=0, atol=1e-7 * scale)
+        assert np.max(np.abs(w)) > 1e3 * scale  # the beads' own modes are fast
+
+
+def test_string_modes_converge_to_the_taut_string():
+    # A light tether (m_t = 1e-3 m) under the Note's steady tension T_s: its slowest
+    # transverse mode is that of a uniform chain of n - 1 beads between two fixed
+    # ends (the subsatellite is 1000 times heavier), 2 sqrt(T/(m_b δl)) sin(π/2n),
+    # and tends to the taut string's π/l_s sqrt(T l_s/m_t) at second order in 1/n.
+    eq = tj.equilibrium(tj.Params.paper())
+    tension, length, mt = float(eq.tension_m), float(eq.l), 1e-3
+    string = np.pi / length * np.sqrt(tension * length / mt)
+    errors = []
+    for n in (4, 8, 16):
+        m = beads(n)
+        w = _eigvals(m, m.params(mt_m=mt, rho_cdd_m=0.0))
+        freqs = np.abs(w.imag[w.imag > 0])
+        chain = 2.0 * np.sqrt(tension / ((mt / n) * (length / n))) * np.sin(np.pi / (2 * n))
+        found = freqs[np.argmin(np.abs(freqs - chain))]
+        # The tension varies along the tether by its own load, ~ m_t/m: 2.5e-4 here.
+        assert abs(found / chain - 1) < 5e-4
+        errors.append(abs(found / string - 1))
+    assert errors[0] > 3.5 * errors[1] > 3.5**2 * errors[2]
+    assert errors[2] < 2e-3
+
+
+def _lambda_crit(model, lo, hi, **values) -> float:
+    """λ* by bracketing the sign change of the LAPACK growth rate on a geometric grid,
+    refined three times (relative width ~1e-8)."""
+    for _ in range(4):
+        lams = np.geomspace(lo, hi, 48)
+        w = np.linalg.eigvals(np.asarray(model.jacobian(model.params(lam=jnp.asarray(lams), **values))))
+        g = np.max(w.real, axis=-1)
+        change = np.nonzero((g[:-1] < 0) & (g[1:] > 0))[0]
+        assert len(change) == 1, g
+        lo, hi = lams[change[0]], lams[change[0] + 1]
+    return float(np.sqrt(lo * hi))
+
+
+def test_lambda_crit_converges_with_the_number_of_segments():
+    # The Note's 1.2-mm tether with its own mass (m_t/m = 0.33) and drag.
+    values = dict(mt_m=0.33, rho_cdd_m=2.4e-13)
+    crit = [_lambda_crit(beads(n), 3e-6, 1e-4, **values) for n in (1, 2, 4, 8)]
+    steps = np.abs(np.diff(crit))
+    assert steps[0] > 2 * steps[1] > 4 * steps[2]
+    # The tether's own drag lowers λ* well below the Note's massless 2.2e-5.
+    assert crit[-1] < 0.5 * float(tj.lambda_crit(tj.Params.paper()))
+
+
+def test_no_steady_state_is_nan_and_invalid():
+    m = beads(3)
+    load = 3 * tj.Params.paper().omega ** 2 * 1e5
+    q = m.params(ea_m=jnp.asarray([0.5 * load, 20.0]))
+    eq = m.equilibrium(q)
+    assert list(np.asarray(eq.valid)) == [False, True]
+    assert np.isnan(np.asarray(eq.state[0])).all()
+    assert np.isnan(np.asarray(m.growth_rate(q))[0])
+
+
+def test_refusals_name_the_parameter():
+    with pytest.raises(ValueError, match="positive integer"):
+        beads(0)
+    with pytest.raises(ValueError, match="positive integer"):
+        beads(2.0)
+    with pytest.raises(tj.ParameterError, match="mt_m"):
+        beads(2).params(mt_m=0.0)
+    with pytest.raises(tj.ParameterError, match="rho_cdd_m"):
+        beads(2).params(rho_cdd_m=-1e-13)
+    with pytest.raises(tj.ParameterError, match="ea_m"):
+        beads(2).params(ea_m=1e-3)
+    assert beads(1).params(mt_m=0.0)["mt_m"] == 0.0
+    assert beads(3) is beads(3)
+    assert beads(2).state_names[:3] == ("X_1", "X_2", "Z_1")
