@@ -5,6 +5,7 @@ The references are independent of the engine's spectrum: numpy.linalg.eigvals of
 model's Jacobian (LAPACK), and the closed-form frequencies of a taut string and of a
 uniform chain of beads."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -26,8 +27,13 @@ def _by_frequency(w: np.ndarray) -> np.ndarray:
 
 
 def test_one_massless_segment_is_the_note_at_random_points():
+    # Points of the whole domain where the Note's model applies (l_s <= 0.05 R; beyond
+    # it the bead model's Newton may not converge and says so: valid False, NaN).
     rng = np.random.default_rng(7)
-    p = random_params(rng, 40)
+    p = random_params(rng, 60)
+    keep = np.asarray(tj.assumptions_hold(p))
+    p = jax.tree.map(lambda v: np.asarray(v)[keep], p)
+    assert keep.sum() >= 40
     m = beads(1)
     q = m.params(**{f: jnp.asarray(getattr(p, f)) for f in tj.FIELDS}, mt_m=0.0, rho_cdd_m=0.0)
     eq, note = m.equilibrium(q), tj.equilibrium(p)
