@@ -634,7 +634,7 @@ def boundary_value(
                             f"hi = {hi!r} {unit}")  # fmt: skip
     result = jax.device_get(find_boundary(p, name, lo, hi, samples=samples))
     flag = BoundaryFlag(int(result.flag))
-    seen = "exact in λ, closed form" if name == "lam" else f"on {samples} samples"
+    seen = "exact in λ, closed form" if name == "lam" else f"{samples} samples"
     if flag == BoundaryFlag.OK:
         return float(result.value)
     if flag == BoundaryFlag.NO_CROSSING:
