@@ -7,8 +7,8 @@ x0_i = 0), so that one relative tolerance fits states whose components carry
 different units (metres beside metres per second).  Newton's step is affine
 invariant, so the scaling changes only the stopping test, never the iterates' path.
 
-A point is valid only if every parameter is finite and in its range, the solver
-reports success, and one further Newton step at the answer, δ = J⁻¹ f(x_s), is finite
+A point is valid only if every parameter is finite and in its range and one
+further Newton step at the answer, δ = J⁻¹ f(x_s), is finite
 and below 1e-8 of the scale: a singular Jacobian (δ infinite or NaN), a stalled or
 divergent iteration, or NaN input all give ``valid`` False and a NaN state, never a
 finite wrong one.
@@ -100,7 +100,11 @@ def _newton(model: Model, p: ModelParams, x0: jax.Array) -> tuple[jax.Array, jax
     jac = jax.jacfwd(lambda y: model.vector_field(0.0, y, ps))(xs)
     step = solve(jac, f) / scale
     small = jnp.all(jnp.isfinite(step)) & (jnp.max(jnp.abs(step)) < VALID_STEP)
-    ok = (sol.result == optx.RESULTS.successful) & small & jnp.all(jnp.isfinite(x))
+    # The verified exit decides, not the solver's own termination: Dogleg can end at
+    # its step cap on an answer already exact to round-off (its Cauchy test on the
+    # step stalls there; seen on the bead model under jit), and one more Newton step
+    # below 1e-8 of the scale is the stronger test of a converged steady state.
+    ok = small & jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(f))
     return x, ok
 
 
