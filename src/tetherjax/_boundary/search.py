@@ -55,6 +55,7 @@ from .._numerics.fusion import materialised
 from .._model.params import FIELDS, UNITS, Params, ParameterError, check_physical
 from .._spectrum.quartic import dimensionless_polynomial
 from .._stability.routh_hurwitz import (
+    IntervalParts,
     boundary_function,
     interval_parts,
     is_stable,
@@ -451,7 +452,7 @@ def _lambda_solve(p: Params, lo: jax.Array, hi: jax.Array) -> Boundary:
     inputs_ok = inputs_valid(p.replace(lam=jnp.zeros_like(p.lam))) & lam_in_range(lo) & lam_in_range(hi)
     form = lambda_form(p)
     # Computed once for its several consumers (tetherjax._numerics.fusion).
-    parts = type(interval_parts(form))(*(materialised(x) for x in interval_parts(form)))
+    parts = IntervalParts(*(materialised(x) for x in interval_parts(form)))
     valid = form.valid
     open_ = parts.ok & (parts.hi > jnp.maximum(parts.lo, 0.0))
     # Stable for lo_s < λ < hi_s (and λ >= 0): an end is crossed where it lies in
