@@ -17,6 +17,19 @@ import jax
 import jax.numpy as jnp
 
 
+@jax.custom_jvp
+def _zero_carrying_tangent(x: jax.Array) -> jax.Array:
+    """Zeros of ``x``'s shape whose derivative is the identity: d(result) = dx, also
+    where ``x`` is NaN or infinite (``0 * where(isfinite(x), x, 0)`` would have a
+    zero derivative there, losing the NaN of an invalid input's gradient)."""
+    return jnp.zeros_like(x)
+
+
+@_zero_carrying_tangent.defjvp
+def _zero_carrying_tangent_jvp(primals, tangents):
+    return _zero_carrying_tangent(primals[0]), tangents[0]
+
+
 def nan_unless(ok: jax.Array, x: jax.Array, *inputs) -> jax.Array:
     """``x`` where ``ok``, NaN elsewhere, with NaN derivatives where not ``ok``.
 
@@ -24,7 +37,8 @@ def nan_unless(ok: jax.Array, x: jax.Array, *inputs) -> jax.Array:
     computed from.  Reverse mode carries the NaN back only along the paths that
     ``x`` depends on, and a kernel that masks its own inputs (double where) cuts
     those paths at exactly the failed points; naming the inputs here attaches a NaN
-    derivative to each of them directly (``0 * input`` times NaN), so that
+    derivative to each of them directly (a zero carrying the input's tangent, times
+    NaN; NaN and infinite inputs included), so that
     ``jax.grad`` is NaN in every field, ``jacfwd`` and ``jacrev`` alike.
     """
     nan = jnp.where(ok, 0.0, jnp.nan)
@@ -32,5 +46,5 @@ def nan_unless(ok: jax.Array, x: jax.Array, *inputs) -> jax.Array:
     for leaf in jax.tree.leaves(inputs):
         leaf = jnp.asarray(leaf)
         if jnp.issubdtype(leaf.dtype, jnp.inexact):
-            out = out + nan * (0.0 * jnp.where(jnp.isfinite(leaf), leaf, 0.0))
+            out = out + nan * _zero_carrying_tangent(leaf)
     return out
