@@ -63,12 +63,16 @@ def interleaving() -> str:
     """Whether the kernels' loops are interleaved in this process, and if not, why.
 
     Returns:
-        "on" where ``import tetherjax`` asked XLA:CPU for interleaved vector loops
-            before JAX started its backend, else "off" with the reason.
+        One of: "on (-force-vector-interleave=4)" where ``import tetherjax`` asked
+            XLA:CPU for interleaved vector loops before JAX started its backend;
+            "off (TETHERJAX_XLA_TUNING=0)"; "left to the user's XLA_FLAGS ..." where
+            ``xla_backend_extra_options`` was set already; "not applied: JAX had
+            started its backend ..." where JAX ran before ``import tetherjax``;
+            "not requested" where :func:`request_interleaving` never ran.
 
     Examples:
         >>> import tetherjax as tj
-        >>> tj.loop_interleaving() in ("on", "off") or tj.loop_interleaving().startswith(("on", "off"))
+        >>> tj.loop_interleaving().split()[0] in ("on", "off", "left", "not")
         True
     """
     return _interleaving
