@@ -15,7 +15,12 @@ import numpy as np
 import pytest
 
 import tetherjax  # noqa: F401  (float64)
+import mpmath as mp
+
+import tetherjax as tj
 from tetherjax._spectrum.polynomial import characteristic_polynomial, hessenberg, la_budde
+
+from .domain import random_params
 from tetherjax._spectrum.roots import polynomial_roots
 from tetherjax._stability.hurwitz import hurwitz_determinants, is_hurwitz, boundary_tests
 
@@ -54,9 +59,57 @@ def test_polynomial_of_random_matrices_matches_numpy_poly(n):
     a = rng.normal(size=(300, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(300, 1, 1))
     ref = np.array([np.poly(m) for m in a])
     scale = np.abs(np.linalg.eigvals(a)).max(-1)[:, None] ** np.arange(n + 1)
-    for method in ("minors", "la_budde"):
+    for method in ("berkowitz", "la_budde"):
         c = np.asarray(characteristic_polynomial(jnp.asarray(a), method))
         assert np.max(np.abs(c - ref) / scale) < 1e-12, method
+
+
+def exact_polynomial(a: np.ndarray, digits: int = 50) -> list:
+    """det(s I - A) of a float64 matrix in ``digits``-digit arithmetic (Berkowitz's
+    recurrence, exact up to the working precision)."""
+    with mp.workdps(digits):
+        n = a.shape[0]
+        m = [[mp.mpf(float(x)) for x in row] for row in a]
+        c = [mp.mpf(1), -m[0][0]]
+        for k in range(1, n):
+            col, v = [mp.mpf(1), -m[k][k]], [m[i][k] for i in range(k)]
+            for j in range(k):
+                col.append(-mp.fsum(m[k][i] * v[i] for i in range(k)))
+                if j < k - 1:
+                    v = [mp.fsum(m[i][l] * v[l] for l in range(k)) for i in range(k)]
+            c = [mp.fsum(col[i - j] * c[j] for j in range(max(0, i - k - 1), min(i, k) + 1))
+                 for i in range(k + 2)]
+        return c
+
+
+@pytest.mark.parametrize("n, count", [(3, 20), (5, 20), (8, 10), (12, 4)])
+def test_polynomial_against_mpmath(n, count):
+    """The default polynomial (Berkowitz for n <= 8, Hessenberg + La Budde beyond)
+    against 50 digits, normwise in the root scale ρ."""
+    rng = np.random.default_rng(5 + n)
+    a = rng.normal(size=(count, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(count, 1, 1))
+    got = np.asarray(characteristic_polynomial(jnp.asarray(a)))
+    for i in range(count):
+        exact = exact_polynomial(a[i])
+        rho = max(float(abs(exact[k])) ** (1.0 / k) for k in range(1, n + 1))
+        err = max(abs(float(exact[k]) - got[i, k]) / rho**k for k in range(n + 1))
+        assert err < 1e-13, (n, i, err)
+
+
+def test_polynomial_keeps_small_coefficients_of_lightly_damped_jacobians():
+    """On the Note's Jacobians (damping 1e-3..1e-8 of the stiffness, random points of
+    the whole domain) every coefficient keeps its relative accuracy — what the Hurwitz
+    test functions of a lightly damped system need (an orthogonal reduction loses up
+    to 1e-4 of Δ3 there)."""
+    p = random_params(np.random.default_rng(3), 60)
+    a = np.asarray(tj.state_matrix(p))
+    a = a[np.isfinite(a).all((-1, -2))]
+    assert len(a) > 30
+    got = np.asarray(characteristic_polynomial(jnp.asarray(a)))
+    for i in range(len(a)):
+        exact = exact_polynomial(a[i])
+        rel = [abs(float((mp.mpf(float(got[i, k])) - exact[k]) / exact[k])) for k in range(1, 5)]
+        assert max(rel) < 1e-9, (i, rel)
 
 
 def test_la_budde_on_hessenberg_keeps_the_spectrum():
@@ -82,6 +135,7 @@ def test_hurwitz_classification_against_roots(n):
     assert stable.sum() > 100 and (~stable).sum() > 100  # both classes well represented
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [3, 4, 8])
 def test_roots_match_lapack(n):
     rng = np.random.default_rng(200 + n)

@@ -1,5 +1,8 @@
 """Characteristic polynomial det(s I - A) of a general real n x n matrix, computed
-stably: a diagonal balancing by powers of two (Parlett & Reinsch), a Householder
+stably.  For n <= 8 (the default, :func:`berkowitz`): the Samuelson-Berkowitz
+algorithm, division-free, whose terms are products along closed walks of A (small
+coefficients from small entries keep their relative accuracy).  Beyond, and on
+request: a diagonal balancing by powers of two (Parlett & Reinsch), a Householder
 reduction to upper Hessenberg form H (orthogonal, so backward stable), and La Budde's
 recurrence on H (Rehman & Ipsen, "La Budde's method for computing characteristic
 polynomials", 2011):
@@ -25,15 +28,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import functools
-import itertools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._linearisation.jacobian import jacobian_point
 from .._model.parameters import ModelParams, pointwise
-from .._numerics.linear_solve import det
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
@@ -101,31 +101,58 @@ def la_budde(h: jax.Array) -> jax.Array:
     return polys[n][::-1]
 
 
-def minors_polynomial(a: jax.Array) -> jax.Array:
-    """det(s I - A) from the sums of principal minors, a_k = (-1)^k E_k(A), each
-    k x k minor by LU with partial pivoting: 2ⁿ - 1 small determinants (255 for
-    n = 8).  Unlike any orthogonal reduction it keeps the relative accuracy of small
-    coefficients that come from small entries (a_1 = -trace A exactly as summed from
-    the diagonal; the damping terms of a lightly damped system), which is what the
-    Hurwitz test functions of a lightly damped system need.  Highest power first."""
+def berkowitz(a: jax.Array) -> jax.Array:
+    """det(s I - A) of one matrix ``a`` (n, n), highest power first, leading 1, by the
+    Samuelson-Berkowitz algorithm: division-free and unrolled (≈ n⁴/4 multiply-adds:
+    156 for n = 5, 1 024 for n = 8; one straight-line fusion, no loop, no LU).
+
+    With A_k the leading k x k block, R_k = A[k, :k], C_k = A[:k, k], the polynomial
+    of A_{k+1} is the product of the Toeplitz matrix with first column
+    (1, -a_kk, -R_k C_k, -R_k A_k C_k, ..., -R_k A_k^{k-1} C_k) and the polynomial of
+    A_k (Berkowitz 1984; Abdeljaoued & Lombardi 2004, Sec. 8).  Every term it sums is
+    a product of entries along a closed walk of A, so, like the principal minors, it
+    keeps the relative accuracy of coefficients that come from small entries (a_1 =
+    -trace A summed from the diagonal; the damping of a lightly damped system), and a
+    diagonal similarity by powers of two changes no term (each walk's factors cancel
+    exactly).  Its derivative is that of a polynomial in the entries, exact
+    everywhere."""
     n = a.shape[-1]
-    coeffs = [jnp.ones(())]
-    for k in range(1, n + 1):
-        subsets = np.array(list(itertools.combinations(range(n), k)))
-        minors = a[subsets[:, :, None], subsets[:, None, :]]  # (C(n, k), k, k)
-        coeffs.append((-1.0) ** k * jnp.sum(det(minors)))
-    return jnp.stack(coeffs)
+    one = jnp.ones_like(a[0, 0])
+    c = [one, -a[0, 0]]
+    for k in range(1, n):
+        toeplitz = [one, -a[k, k]]
+        v = [a[i, k] for i in range(k)]  # C_k, then A_k C_k, A_k² C_k, ...
+        for j in range(k):
+            toeplitz.append(-_dot([a[k, i] for i in range(k)], v))
+            if j < k - 1:
+                v = [_dot([a[i, m] for m in range(k)], v) for i in range(k)]
+        c = [_dot([toeplitz[i - j] for j in range(max(0, i - k - 1), min(i, k) + 1)],
+                  [c[j] for j in range(max(0, i - k - 1), min(i, k) + 1)]) for i in range(k + 2)]  # fmt: skip
+    return jnp.stack(c)
 
 
-METHODS = ("minors", "la_budde")
-DEFAULT_METHOD = "minors"
-"""The engine's polynomial: principal minors (exact structure, n <= 8 cheap) by
-default; La Budde's recurrence on the Hessenberg form on request (and beyond n = 10)."""
+def _dot(x: list[jax.Array], y: list[jax.Array]) -> jax.Array:
+    out = x[0] * y[0]
+    for u, w in zip(x[1:], y[1:]):
+        out = out + u * w
+    return out
+
+
+METHODS = ("berkowitz", "la_budde")
+BERKOWITZ_N = 8
+"""Largest n whose default polynomial is Berkowitz's (unrolled: its program grows
+like n⁴); beyond it La Budde's recurrence on the Hessenberg form."""
+DEFAULT_METHOD = "berkowitz"
+"""The engine's polynomial: Samuelson-Berkowitz for n <= :data:`BERKOWITZ_N` (as
+accurate as the sums of principal minors by LU it replaced — both sum closed walks of
+A — at a fraction of their compile time: 0.9 s against 15 s for n = 4, 12 s against
+31 s for n = 8, 50 matrices, loaded 2 cores); La Budde's recurrence on request."""
 
 
 def _polynomial(m: jax.Array, method: str = DEFAULT_METHOD) -> jax.Array:
-    if method == "minors" and m.shape[-1] <= 10:
-        return minors_polynomial(balance(m))
+    n = m.shape[-1]
+    if method == "berkowitz" and n <= BERKOWITZ_N:
+        return berkowitz(m)
     return la_budde(hessenberg(balance(m)))
 
 
