@@ -89,6 +89,7 @@ def _entry_fusions(compiled_text: str) -> int:
     return len(re.findall(r" fusion\(", entry))
 
 
+@pytest.mark.slow
 def test_growth_rate_compiles_to_one_main_fusion():
     """The speed of the spectrum kernel rests on its main path being one XLA fusion
     (one pass over memory): the main fusion, the failure test, a short reduction for
@@ -108,6 +109,7 @@ def test_kernel_jit_at_top_level_and_under_transformations():
     assert "HloModule" in f.lower(x).compile().as_text()
 
 
+@pytest.mark.slow
 def test_first_stage_programs_keep_their_temporaries_small():
     """The top-level kernels run the main path alone first (split.two_stage): its
     program's temporaries are the slow and fast factors (32 B per point), not the
@@ -139,6 +141,7 @@ print(json.dumps({"state": interleaving(), "flags": os.environ.get("XLA_FLAGS", 
 """
 
 
+@pytest.mark.slow
 def test_interleaving_is_requested_before_jax_starts_and_changes_no_bit():
     """``import tetherjax`` adds LLVM's vector interleaving to XLA_FLAGS when JAX has
     not started its backend (and the user has not opted out or set LLVM options of

@@ -26,6 +26,7 @@ def _by_frequency(w: np.ndarray) -> np.ndarray:
     return w[np.lexsort((w.imag, np.abs(w)))]
 
 
+@pytest.mark.slow
 def test_one_massless_segment_is_the_note_at_random_points():
     # Points of the whole domain where the Note's model applies (l_s <= 0.05 R; beyond
     # it the bead model's Newton may not converge and says so: valid False, NaN).
@@ -62,6 +63,7 @@ def test_a_light_drag_free_tether_keeps_the_notes_modes(n):
         assert np.max(np.abs(w)) > 1e3 * scale  # the beads' own modes are fast
 
 
+@pytest.mark.slow
 def test_string_modes_converge_to_the_taut_string():
     # A light tether (m_t = 1e-3 m) under the Note's steady tension T_s: its slowest
     # transverse mode is that of a uniform chain of n - 1 beads between two fixed
@@ -97,6 +99,7 @@ def _lambda_crit(model, lo, hi, **values) -> float:
     return float(np.sqrt(lo * hi))
 
 
+@pytest.mark.slow
 def test_lambda_crit_converges_with_the_number_of_segments():
     # The Note's 1.2-mm tether with its own mass (m_t/m = 0.33) and drag.
     values = dict(mt_m=0.33, rho_cdd_m=2.4e-13)
@@ -107,6 +110,7 @@ def test_lambda_crit_converges_with_the_number_of_segments():
     assert crit[-1] < 0.5 * float(tj.lambda_crit(tj.Params.paper()))
 
 
+@pytest.mark.slow
 def test_no_steady_state_is_nan_and_invalid():
     m = beads(3)
     load = 3 * tj.Params.paper().omega ** 2 * 1e5

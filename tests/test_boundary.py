@@ -317,6 +317,7 @@ def test_implicit_gradient_matches_finite_differences(name, values, lo, hi):
     assert float(d_lo) == 0.0 and float(d_hi) == 0.0
 
 
+@pytest.mark.slow
 def test_jacfwd_equals_grad_and_batched_grad_equals_loop():
     name, lo, hi = "ea_m", 1.0, 1e4
     lams = np.array([6e-5, 1.5e-4, 2.5e-4, 3e-5, 1e-4, 2e-4, 3e-4, 4e-4])
@@ -341,6 +342,7 @@ def test_lambda_gradient_matches_closed_form():
         np.testing.assert_allclose(getattr(solved, f), getattr(exact, f), rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_failed_points_do_not_poison_the_gradient_of_shared_parameters():
     """A batch over λ with one point that has no crossing: masking it off (double
     where, on the input and the output) leaves d(sum of the others)/d(shared scalar) finite and equal to the sum
@@ -514,6 +516,7 @@ def test_boundary_value_scalar_front_end():
         tj.boundary_value(tj.Params.paper(lam=jnp.ones(2)), "ea_m", 1.0, 1e4)
 
 
+@pytest.mark.slow
 def test_cli_json(capsys):
     argv = ["boundary", "--solve-for", "ea_m", "--lo", "1", "--hi", "1e4",
             "--ea-m", "-5", "--json"]  # fmt: skip  (the solved field's flag is ignored)

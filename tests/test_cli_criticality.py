@@ -11,6 +11,7 @@ from tetherjax._cli.main import main
 from tetherjax._criticality.map import criticality_map, on_lambda_boundary
 
 
+@pytest.mark.slow
 def test_boundary_json_reports_l1(capsys):
     """Any field, like find_boundary: the EA/m boundary of the Note's 115 km case."""
     assert main(["boundary", "--solve-for", "ea_m", "--lo", "1", "--hi", "1e4", "--json"]) == 0
@@ -27,6 +28,7 @@ def test_boundary_json_reports_l1(capsys):
     assert (out["criticality"]["cycle_side"] == "above") == (not out["supercritical"])
 
 
+@pytest.mark.slow
 def test_point_text_and_json(capsys):
     assert main(["criticality", "--point", "--ea-m", "2", "--rho-cds-m", "4e-9", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -58,6 +60,7 @@ class _nothing:
         return False
 
 
+@pytest.mark.slow
 def test_map_files_and_bautin_points(tmp_path, capsys):
     assert main(["criticality", "--rho-range", "1e-10:1e-8:5", "--ea-range", "2:50:6", "-o", str(tmp_path)]) == 0
     import xarray as xr

@@ -100,6 +100,7 @@ def test_brusselator_amplitude_against_simulation():
     np.testing.assert_allclose(measured, pred, rtol=0.03)
 
 
+@pytest.mark.slow
 def test_lorenz_subcritical():
     for sigma, beta in [(10.0, 8 / 3), (16.0, 4.0), (float(RNG.uniform(6, 20)), 2.0)]:
         r_h = sigma * (sigma + beta + 3) / (sigma - beta - 1)
@@ -139,6 +140,7 @@ def test_invariance_linear_change_and_time_scale():
                                        np.abs(np.diag(t)) * np.asarray(base.amplitude_coefficient), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_gradient_generic_vs_finite_differences():
     """jax.grad of l1 (reverse mode) for the Brusselator on its Hopf curve b = 1 + a²."""
     def l1(a):
@@ -186,6 +188,7 @@ def _note_checks(p, value):
     return h, g, s, scale
 
 
+@pytest.mark.slow
 def test_note_fast_path_against_independent_pieces():
     p = tj.Params.paper()
     c = tj.criticality(p, "lam", 1e-6, 1e-3)
@@ -209,6 +212,7 @@ def test_note_fast_path_against_independent_pieces():
     np.testing.assert_allclose(float(c.transversality), (re[1] - re[0]) / (2e-4 * lam), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_note_derivative_of_l1_along_boundary_vs_finite_differences():
     """Forward mode (jvp) through find_boundary's implicit derivative, against central
     differences that re-solve the boundary (jax.grad is checked on the Brusselator;
@@ -228,6 +232,7 @@ def test_note_derivative_of_l1_along_boundary_vs_finite_differences():
         np.testing.assert_allclose(float(d), (hi - lo) / (2 * h), rtol=2e-4)
 
 
+@pytest.mark.slow
 def test_batch_flags_and_loop():
     ea = jnp.array([2.0, 20.0, 100.0, jnp.nan, 20.0])
     hi = jnp.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-5])  # last: no crossing (stable throughout)

@@ -13,6 +13,7 @@ from tetherjax._criticality.hopf import CriticalityFlag
 from .test_model_boundary import BRUSSELATOR, PITCHFORK
 
 
+@pytest.mark.slow
 def test_brusselator_supercritical_at_b_equals_one_plus_a_squared():
     a = jnp.array([0.7, 1.0, 2.0])
     c = BRUSSELATOR.criticality(BRUSSELATOR.params(a=a), "b", 1.0, 8.0)
@@ -24,6 +25,7 @@ def test_brusselator_supercritical_at_b_equals_one_plus_a_squared():
     assert bool(jnp.all(c.cycle_side == 1.0))
 
 
+@pytest.mark.slow
 def test_gradient_of_l1_against_finite_differences():
     l1 = lambda a: BRUSSELATOR.criticality(BRUSSELATOR.params(a=a), "b", 1.0, 8.0).l1  # noqa: E731
     g = float(jax.grad(l1)(1.3))
@@ -32,6 +34,7 @@ def test_gradient_of_l1_against_finite_differences():
     assert abs(g - fd) <= 1e-6 * abs(fd)
 
 
+@pytest.mark.slow
 def test_no_hopf_point_is_nan_with_flag_and_nan_gradient():
     c = BRUSSELATOR.criticality(BRUSSELATOR.params(a=1.0), "b", 3.0, 8.0)  # b* = 2 is outside
     assert int(c.flag) == int(CriticalityFlag.NO_CROSSING)
@@ -43,6 +46,7 @@ def test_no_hopf_point_is_nan_with_flag_and_nan_gradient():
     assert np.isnan(float(fold.l1))
 
 
+@pytest.mark.slow
 def test_note_model_matches_the_fast_path():
     p = tj.Params.paper(ea_m=jnp.array([2.0, 20.0]), rho_cds_m=jnp.array([4e-9, 2e-9]))
     fast = tj.criticality(p, "lam", 1e-7, 1e-3)
@@ -62,6 +66,7 @@ def _fold_model(closed_form):
                     parameters={"a": -0.5}, **kw)  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("closed_form", [True, False], ids=["closed-form", "newton"])
 def test_criticality_at_a_fold_is_a_flag_not_an_exception(closed_form):
     """Issue 27.7: the masked points were evaluated at the fold itself, where the
@@ -80,6 +85,7 @@ def test_criticality_at_a_fold_is_a_flag_not_an_exception(closed_form):
         assert int(model.criticality(p, "a", -1.0, 1.0).flag) == int(CriticalityFlag.NOT_HOPF)
 
 
+@pytest.mark.slow
 def test_repeated_roots_accuracy_as_documented():
     """The accuracy stated in tetherjax._spectrum.roots: an m-fold root moves by at most
     ~ρ (κ eps)^{1/m}; the Hurwitz test decides stability without that error."""
@@ -104,6 +110,7 @@ def test_repeated_roots_accuracy_as_documented():
     assert abs(float(jordan.growth_rate(jordan.params()))) < 1e-20
 
 
+@pytest.mark.slow
 def test_degenerate_hopf_is_flagged_not_supercritical():
     """Issue 25.9: van der Pol as x' = y, y' = μ(1 - x²)y - x has l1 ∝ μ, zero at its
     Hopf point μ* = 0; the solve returns μ* ~ 1e-32 off the grid, and l1 ~ -1e-33 was
@@ -125,6 +132,7 @@ def test_degenerate_hopf_is_flagged_not_supercritical():
     assert "flag=OK," in repr(weak)
 
 
+@pytest.mark.slow
 def test_l1_error_bound_is_rounding_sized_at_a_regular_point():
     """At a regular Hopf point the bound is a few ulps of the terms, far below |l1|
     (the Note's example and the Brusselator keep flag OK)."""

@@ -54,6 +54,7 @@ def _lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if line.strip()]
 
 
+@pytest.mark.slow
 def test_a_rank_started_alone_times_out_with_one_line(tmp_path):
     (tmp_path / "mh.toml").write_text(TOML)
     child = _rank(tmp_path, 0, _port(), timeout="5")
@@ -63,6 +64,7 @@ def test_a_rank_started_alone_times_out_with_one_line(tmp_path):
     assert "Check failure" not in err and "@ 0x" not in err
 
 
+@pytest.mark.slow
 def test_a_lost_peer_ends_the_other_with_one_line_and_the_store_resumes(tmp_path):
     (tmp_path / "mh.toml").write_text(TOML)
     port = _port()

@@ -43,6 +43,7 @@ def test_solve_det_inv_equal_lapack(n, complex_):
     np.testing.assert_allclose(inv(a), jnp.linalg.inv(a), rtol=1e-11, atol=1e-13)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [2, 4, 6])
 def test_derivatives_equal_lapack(n):
     a = _matrices(n)
@@ -59,6 +60,7 @@ def test_derivatives_equal_lapack(n):
     np.testing.assert_allclose(jax.jacfwd(det)(a[0]), jax.jacfwd(jnp.linalg.det)(a[0]), rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_singular_matrices():
     # det 0 with the cofactor derivative (rank n - 1, zero pivot last), as jnp.linalg;
     # a solve with a singular matrix is not finite (callers flag it), never finite wrong.
@@ -71,6 +73,7 @@ def test_singular_matrices():
     assert np.isnan(det(jnp.full((4, 4), jnp.nan)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [2, 4, 5, 7])
 def test_eig_gives_eigenpairs(n):
     a = jnp.asarray(RNG.normal(size=(4, n, n)))
@@ -91,6 +94,7 @@ def _lapack_calls(fn, *args) -> list[str]:
     return [t for t in re.findall(r'custom_call_target="([^"]+)"', text) if "lapack" in t]
 
 
+@pytest.mark.slow
 def test_no_lapack_call_in_the_reel_programs():
     # Two independent batched LAPACK calls in one program can deadlock (issue 27.15);
     # the engine's programs have none at all, which rules that out by construction.
@@ -101,6 +105,7 @@ def test_no_lapack_call_in_the_reel_programs():
     assert _lapack_calls(lambda q: reel.find_boundary(q, "k_v", 1.0, 1000.0).value, p) == []
 
 
+@pytest.mark.slow
 def test_no_lapack_call_in_the_criticality_map():
     p = tj.Params.paper(ea_m=jnp.geomspace(0.5, 200.0, 4)[:, None], rho_cds_m=jnp.geomspace(1e-10, 1.5e-8, 2)[None, :])
     assert _lapack_calls(lambda q: tj.criticality(q, "lam", 1e-8, 1e-2), p) == []
@@ -109,6 +114,7 @@ def test_no_lapack_call_in_the_criticality_map():
 WATCHDOG_S = 600
 
 
+@pytest.mark.slow
 def test_batched_programs_end_under_a_watchdog():
     # The sizes of the issue's hangs that fit a CI run: a reel stability map of 2e5
     # points evaluated three times (each evaluation a fresh chance for two LAPACK calls

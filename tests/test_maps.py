@@ -41,6 +41,7 @@ def panels(fig):
     return [ax for ax in fig.axes if ax.get_visible() and ax.get_label() != "<colorbar>"]
 
 
+@pytest.mark.slow
 def test_lambda_ea_plane_shows_the_data_and_both_boundaries(cube, tmp_path):
     plane = cube.sel(rho_cds_m=2e-9)
     fig = plot_map(plane, "ea_m", "lam", "growth_rate", path=tmp_path / "m.png")

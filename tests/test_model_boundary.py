@@ -77,6 +77,7 @@ def lapack_bisection(model, values, name, lo, hi):
     return scipy.optimize.brentq(growth, lo, hi, xtol=1e-14, rtol=1e-14)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("a", [0.5, 1.0, 2.0])
 def test_brusselator_hopf(a):
     p = BRUSSELATOR.params(a=a)
@@ -97,6 +98,7 @@ def test_brusselator_batch_and_curve():
     assert np.all(np.asarray(curve.kind) == tj.BoundaryKind.HOPF)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sigma", "b"), [(10.0, 8.0 / 3.0), (16.0, 4.0)])
 def test_lorenz_hopf_value_and_gradients(sigma, b):
     p = LORENZ.params(sigma=sigma, b=b)
@@ -199,6 +201,7 @@ def _no_boundary_kernels():
     }  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", ["boundary", "criticality", "curve"])
 def test_no_boundary_has_nan_derivatives_in_every_mode(kernel):
     """Issue 27.5: jax.grad of a NaN answer (no crossing) read 0.0 in the generic
@@ -212,6 +215,7 @@ def test_no_boundary_has_nan_derivatives_in_every_mode(kernel):
         assert all(np.isnan(float(d[n])) for n in names), (jac.__name__, d)
 
 
+@pytest.mark.slow
 def test_boundary_gradients_stay_finite_where_solved():
     """The NaN weights leave the derivatives of a solved boundary unchanged: the
     Brusselator's b* = 1 + a² and the normal form's l1 = 2 s/ω at μ* = 0 (on the grid)."""

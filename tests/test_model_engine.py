@@ -37,6 +37,7 @@ def points():
     return random_params(np.random.default_rng(17), N_POINTS)
 
 
+@pytest.mark.slow
 def test_newton_steady_state_matches_closed_form(points):
     eq = note_newton.equilibrium(as_model(note_newton, points))
     ref = tj.equilibrium(points)
@@ -57,6 +58,7 @@ def test_newton_steady_state_matches_closed_form(points):
     assert np.isnan(np.asarray(eq.state)[~valid]).all()
 
 
+@pytest.mark.slow
 def test_generic_eigenvalues_match_fast_path(points):
     got = np.asarray(note_newton.eigenvalues(as_model(note_newton, points)))
     ref = np.asarray(tj.eigenvalues(points))
@@ -78,6 +80,7 @@ def test_generic_stability_matches_fast_path_outside_round_off(points):
     assert np.array_equal(stable[clear], ref[clear])
 
 
+@pytest.mark.slow
 def test_generic_lambda_crit_and_gradients_match_fast_path():
     p = random_params(np.random.default_rng(5), 24)
     lam_star = np.asarray(tj.lambda_crit(p))
@@ -99,6 +102,7 @@ def test_generic_lambda_crit_and_gradients_match_fast_path():
         assert diff.max() < 1e-8, f
 
 
+@pytest.mark.slow
 def test_reel_with_zero_gains_is_the_note_plus_the_actuator_pole():
     p = tj.Params.paper(lam=jnp.array([1.5e-4, 2e-5, 8e-5]))
     tau = jnp.array([3.0, 10.0, 100.0])
@@ -114,6 +118,7 @@ def test_reel_with_zero_gains_is_the_note_plus_the_actuator_pole():
     assert np.all(np.asarray(eq.state)[:, 4] == 0.0)
 
 
+@pytest.mark.slow
 def test_reel_damping_gain_stabilises_the_notes_unstable_case():
     # At λ = 1.5e-4 the Note's case is unstable; a damping gain k_v makes it stable.
     p = reel.params(lam=1.5e-4)
@@ -131,6 +136,7 @@ def test_reel_damping_gain_stabilises_the_notes_unstable_case():
     np.testing.assert_allclose(float(grad["tau"]), (up - down) / (2 * h), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_model_params_api():
     p = note.params(lam=jnp.linspace(1e-5, 2e-4, 5))
     assert p.shape == (5,) and float(p["ea_m"]) == 20.0

@@ -16,6 +16,7 @@ from tetherjax.models import note
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_note_model_sweep_hoisted_lambda_matches_fast_path_and_pointwise():
     axes = {"lam": np.geomspace(1e-6, 1e-3, 40), "ea_m": np.geomspace(1.0, 1e3, 12)}
     hoisted = tj.sweep(axes, {}, ["stable", "growth_rate", "hopf"], model=note, quiet=True)
@@ -29,6 +30,7 @@ def test_note_model_sweep_hoisted_lambda_matches_fast_path_and_pointwise():
     np.testing.assert_allclose(single.hopf.values, hoisted.hopf.values[7], rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_model_sweep_file_and_cli(tmp_path, monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(ROOT / "examples"))
     assert main(["sweep", str(ROOT / "examples" / "lorenz.toml"), "-o", str(tmp_path),

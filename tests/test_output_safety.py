@@ -347,6 +347,7 @@ CHILD = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_during_the_netcdf_write_stops_cleanly(tmp_path, sig, code):
     toml = write(tmp_path, SMALL)

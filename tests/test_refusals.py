@@ -227,6 +227,7 @@ def test_boundary_samples_above_the_limit_are_refused_at_once(capsys):
     assert time.perf_counter() - start < 2
 
 
+@pytest.mark.slow
 def test_progress_bars_only_on_a_terminal(tmp_path):
     """A sweep with stderr redirected writes no bar frames; under a pseudo-terminal it
     shows one (and it stays on screen)."""
@@ -261,6 +262,7 @@ def test_progress_bars_only_on_a_terminal(tmp_path):
     assert proc.returncode == 0 and "pt" in shown and "sweep" in shown, shown
 
 
+@pytest.mark.slow
 def test_simulate_verdicts_on_empty_and_partial_runs_say_so(tmp_path, capsys):
     """Issue 11: `--offset 0 0 0 0` (nothing moves) and `--amplitude 1e9` (max steps
     at 0.06 orbit) no longer claim "stays within 10 % of the linear one" over the

@@ -62,6 +62,7 @@ def _dists(c, mu_lam=None):
             "ea_m": tj.LogNormal(c["mu_ea"], c["s_ea"])}
 
 
+@pytest.mark.slow
 def test_lognormal_ea_against_quadrature_mc_and_importance(lognormal_case):
     c = lognormal_case
     exact = _quadrature(c["mu_lam"], c["s_lam"], c["mu_ea"], c["s_ea"], c["rho"])
@@ -81,6 +82,7 @@ def test_lognormal_ea_against_quadrature_mc_and_importance(lognormal_case):
     assert dp["lam"] == pytest.approx(lam_star(ea_m=dp["ea_m"], rho_cds_m=c["rho"]), rel=1e-7)
 
 
+@pytest.mark.slow
 def test_importance_sampling_tail_1e6(lognormal_case):
     c = lognormal_case
     mu_lam = np.log(lam_star(ea_m=20.0, rho_cds_m=c["rho"])) - 0.86
@@ -184,6 +186,7 @@ def test_clopper_pearson_coverage_over_seeds():
     assert hits / reps > 0.95 - 3 * 0.011
 
 
+@pytest.mark.slow
 def test_bit_identical_across_chunk_sizes():
     d = {"lam": tj.LogNormal(np.log(2e-5), 0.2), "ea_m": tj.Uniform(15.0, 25.0)}
     problem = make_problem(d, {"rho_cds_m": 3e-9}, correlation=[[1.0, 0.3], [0.3, 1.0]])
@@ -220,6 +223,7 @@ def test_no_steady_state_counts_as_unstable():
     assert np.all(np.isnan(r.margin))
 
 
+@pytest.mark.slow
 def test_stiff_tethers_are_stable_not_without_steady_state():
     """Issue 27.4: EA/m in [1e298, 4e299] is stable at every point (is_stable), but λ*
     was NaN there and the NaN mark erased the packed verdict: P = 1, all "no steady

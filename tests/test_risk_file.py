@@ -34,6 +34,7 @@ hi = 1.5e-8
 """
 
 
+@pytest.mark.slow
 def test_risk_file_writes_outputs_and_prints(tmp_path, capsys):
     f = tmp_path / "t.toml"
     f.write_text(GOOD.replace('name = "rho_cds_m"', 'name = "l0"').replace(
@@ -104,6 +105,7 @@ def test_missing_and_empty_files(tmp_path, capsys):
     assert "at least one sample" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_physical_path_matches_front_end():
     # Uncertain C_D and EA on the Note's hardware in its exponential atmosphere: the
     # risk path gives exactly the front end's classification of the same samples.

@@ -33,6 +33,7 @@ def table():
     return tj.MSISAtmosphere(ap=15.0).tabulate(f107=LEVELS)
 
 
+@pytest.mark.slow
 def test_modulus_and_diameter_give_the_systems_ea_and_area(exponential):
     # E ±10 % with the diameter fixed is EA ±10 %: the same samples, the same verdicts.
     system = tj.System.note()
@@ -65,6 +66,7 @@ def test_modulus_and_diameter_give_the_systems_ea_and_area(exponential):
         assert r_d.margin[i] == pytest.approx(float(tj.lambda_crit(p) / p.lam), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_tabulated_msis_agrees_with_host_msis_sample_by_sample(table):
     # The same 4096 samples (F10.7, C_D, E) through the jitted table chain and through
     # pymsis on the host (F10.7 = its 81-day mean, Ap 15, as the table's levels are).
@@ -93,6 +95,7 @@ def test_tabulated_msis_agrees_with_host_msis_sample_by_sample(table):
     assert r.no_steady_state == 0.0  # every sample has an operating point in the table
 
 
+@pytest.mark.slow
 def test_tabulated_chain_is_bit_identical_across_chunk_sizes(table):
     system = tj.System.note(altitude=ALTITUDE)
     d = {"f107": tj.TruncatedNormal(140.0, 40.0, 65.0, 250.0), "cd": tj.Uniform(2.0, 2.4)}
@@ -106,6 +109,7 @@ def test_tabulated_chain_is_bit_identical_across_chunk_sizes(table):
     assert 0 < int(ref["count"]) < n
 
 
+@pytest.mark.slow
 def test_design_over_tether_diameter(exponential):
     # The smallest diameter whose 95 % upper bound of P(unstable) is at most 1e-3, with
     # E ±10 % and C_D 2.0-2.4: verified by plain runs just above and below it.
@@ -150,6 +154,7 @@ high = {e_hi!r}
 """
 
 
+@pytest.mark.slow
 def test_risk_file_with_tabulated_msis(tmp_path, capsys, table):
     f = tmp_path / "tab.toml"
     f.write_text(RISK_FILE.format(drag_length=NOTE_HARDWARE["drag_length"],

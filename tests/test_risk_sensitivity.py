@@ -41,6 +41,7 @@ def dists(mu_lam=MU_LAM, mu_ea=MU_EA):
     return {"lam": tj.LogNormal(mu_lam, S_LAM), "ea_m": tj.LogNormal(mu_ea, S_EA)}
 
 
+@pytest.mark.slow
 def test_sensitivity_against_quadrature_bias_vanishes():
     p, d_lam, d_ea = quad_p(MU_LAM, MU_EA)
     errors = []
@@ -63,6 +64,7 @@ def test_sensitivity_against_quadrature_bias_vanishes():
     assert abs(s.probability - p) < 4 * np.sqrt(p / 2**18)
 
 
+@pytest.mark.slow
 def test_sensitivity_against_crn_finite_differences():
     # A fixed design field (EA/m with λ uncertain, drag uniform): central differences of
     # the exact-indicator P with the same key (common random numbers).

@@ -75,6 +75,7 @@ def run_python(code: str, devices: int = 1, **kwargs) -> subprocess.CompletedPro
 # --------------------------------------------------------------------------- sharding
 
 
+@pytest.mark.slow
 def test_four_devices_give_the_single_device_result_bit_for_bit(tmp_path):
     # A child process with 4 forced CPU devices sweeps in memory on 4 and on 3
     # devices (a short last step) and into a store on 4; this process (1 device)
@@ -125,6 +126,7 @@ def test_devices_argument_is_checked():
         (("lam",), QUICK, 16),
     ],
 )
+@pytest.mark.slow
 def test_store_equals_the_in_memory_sweep(tmp_path, order, quantities, chunk):
     axes = {n: AXES[n] for n in order}
     memory = tj.sweep(axes, quantities=quantities, quiet=True)
@@ -280,6 +282,7 @@ values = [1e-11, 1e-9, 4e-9, 2e-8]
 """
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_to_the_uninterrupted_store(tmp_path):
     # The real command in a child process, slowed to 0.3 s per block (the marker
     # function sleeps first) so that SIGKILL lands part-way; then the same command
@@ -354,6 +357,7 @@ def test_dry_run_sizes_the_sweep_without_computing_it(tmp_path, capsys):
     assert not (tmp_path / "d.zarr").exists() and not (tmp_path / "killme.png").exists()
 
 
+@pytest.mark.slow
 def test_two_real_processes_of_a_distributed_run_fill_one_store(tmp_path):
     # Two processes joined by jax.distributed (a coordinator on localhost, one CPU
     # device each) run the same command into one store: each computes the blocks

@@ -183,6 +183,7 @@ def batch():
     return p, tj.compare_growth_rates(p, num_points=NP)
 
 
+@pytest.mark.slow
 def test_note_cases_growth_rate_nonlinear_vs_linear(batch):
     _, c = batch
     linear, nonlinear, rel = (np.asarray(x) for x in c[:3])
@@ -194,6 +195,7 @@ def test_note_cases_growth_rate_nonlinear_vs_linear(batch):
     assert nonlinear[1] < 0 < nonlinear[0]
 
 
+@pytest.mark.slow
 def test_random_points_growth_rate_nonlinear_vs_linear(batch):
     _, c = batch
     rel = np.asarray(c.relative_difference)[5:]
@@ -258,6 +260,7 @@ def test_fit_log_linear_recovers_exponential():
 # ---------------------------------------------------------------- gradients
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_difference():
     """d(final z deviation)/d(λ, EA/m) by reverse mode through diffrax (diffrax's
     RecursiveCheckpointAdjoint) against central differences of forward runs (steps

@@ -27,6 +27,7 @@ def _match_error(ours, ref):
     ],
     ids=["whole-domain", "edges-of-domain", "note-groups"],
 )
+@pytest.mark.slow
 def test_eigenvalues_agree_with_lapack(sampler, n):
     p = sampler(np.random.default_rng(3), n)
     ok = np.asarray(tj.equilibrium(p).valid)
@@ -97,6 +98,7 @@ def test_quartic_roots_jvp_matches_finite_differences():
     np.testing.assert_allclose(jvp, (up - down) / (2 * h), rtol=1e-6, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_agree_with_broadcasting():
     p = tj.Params.paper(lam=jnp.geomspace(1e-6, 1e-3, 9))
     direct = tj.eigenvalues(p)
@@ -128,6 +130,7 @@ def test_invalid_points_give_nan():
     lambda p: tj.least_stable_mode(p).frequency,
     lambda p: tj.eigenvalues(p)[..., 2].real,
 ])
+@pytest.mark.slow
 def test_derivatives_of_nan_answers_are_nan(kernel):
     """No steady state (EA/m below 3 ω² l0): the answer is NaN and so is its
     derivative in every field, forward and reverse; a valid point's derivative is
@@ -162,6 +165,7 @@ def test_quartic_roots_on_hard_polynomials(coeffs):
     assert _match_error(ours, ref)[0] <= tol * scale
 
 
+@pytest.mark.slow
 def test_fallback_restart_fixes_only_the_elements_that_need_it(monkeypatch):
     """Force the guard path: with a zero tolerance every element is restarted by the
     Aberth-Ehrlich iteration, in batches of an eighth, and must still agree with
@@ -240,6 +244,7 @@ def test_stiff_tethers_against_50_digit_reference():
     assert abs(ours[-1, 2].imag - 2.72e-5) < 1e-7 and ours[-1, 2].real < 0
 
 
+@pytest.mark.slow
 def test_extreme_inputs_are_finite_or_invalid():
     """EA/m up to 1e200 and λ up to LAM_MAX: valid points have finite growth rates that
     agree with the 50-digit reference, and is_stable does not flip among neighbours;
@@ -299,6 +304,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow
 def test_elementwise_kernels_on_inputs_sharded_over_devices(tmp_path):
     """growth_rate, least_stable_mode, eigenvalues and is_stable on inputs sharded over
     2 and 4 forced host devices, auto and explicit meshes, several layouts: the same
@@ -316,6 +322,7 @@ def test_elementwise_kernels_on_inputs_sharded_over_devices(tmp_path):
     assert out.stdout.strip().endswith("ok")
 
 
+@pytest.mark.slow
 def test_eigenvalues_into_a_donated_buffer():
     """``out=``: the result is the same, bit for bit, written into the donated array's
     memory (which is then deleted); a wrong or spent ``out`` is refused by name; under
@@ -342,6 +349,7 @@ def test_eigenvalues_into_a_donated_buffer():
     assert np.isfinite(grad)
 
 
+@pytest.mark.slow
 def test_top_level_two_stage_call_matches_the_guarded_program(monkeypatch):
     """A top-level call runs the main path alone and the guarded program only where an
     element failed (split.two_stage): either way every element gets the guarded

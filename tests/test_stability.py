@@ -146,6 +146,7 @@ def _interval_verdict(p):
     return nonempty & ((lam > lo) | (lo == 0)) & (lam < hi), lo, hi, nonempty
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_extreme_domain_lambda_crit_finite_and_agrees_with_is_stable(seed):

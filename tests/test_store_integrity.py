@@ -194,6 +194,7 @@ def _cli(args, **kwargs):
     )
 
 
+@pytest.mark.slow
 def test_two_writers_starting_one_store_never_corrupt_it(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(TOML)
@@ -211,6 +212,7 @@ def test_two_writers_starting_one_store_never_corrupt_it(tmp_path):
             np.testing.assert_array_equal(a[q].values, expected[q].values)
 
 
+@pytest.mark.slow
 def test_sigterm_is_handled_like_ctrl_c_and_resumes(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(TOML.replace("num = 70", "num = 700"))

@@ -63,6 +63,7 @@ def random_points(shape, n, seed):
     return np.stack([rng.integers(0, s, n) for s in shape], axis=-1)
 
 
+@pytest.mark.slow
 def test_grid_matches_point_by_point_core(grid):
     index = random_points(grid.valid.shape, 120, seed=1)
     p = pointwise(AXES, {}, index)
@@ -137,6 +138,7 @@ def test_chunked_equals_unchunked_bit_for_bit(grid):
     "order",
     [("lam", "ea_m", "rho_cds_m"), ("rho_cds_m", "ea_m", "lam"), ("ea_m", "rho_cds_m"), ("lam",)],
 )
+@pytest.mark.slow
 def test_every_layout_and_chunk_size(order):
     axes = {name: {"lam": LAM, "ea_m": EA, "rho_cds_m": RHO}[name] for name in order}
     quantities = ["stable", "lambda_crit", "X"]

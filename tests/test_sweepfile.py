@@ -173,6 +173,7 @@ def test_cli_malformed_file_exits_2_with_one_line(tmp_path, capsys):
     assert "missing.toml" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_writes_netcdf_and_png_that_round_trip(tmp_path, capsys):
     path = write(tmp_path, GOOD)
     out = tmp_path / "out"

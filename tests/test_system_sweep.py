@@ -84,6 +84,7 @@ def map_run(tmp_path_factory):
     return path, data, ds, png
 
 
+@pytest.mark.slow
 def test_lines_sweep_matches_direct_evaluation(lines_run):
     path, data, ds, png, tmp = lines_run
     assert png == tmp / "out" / "small-lines.png" and png.stat().st_size > 10_000
@@ -124,6 +125,7 @@ def test_lines_sweep_matches_direct_evaluation(lines_run):
     assert list(back.preset.values) == ["solar-min", "solar-max"]
 
 
+@pytest.mark.slow
 def test_lines_plot_shows_the_dataset(lines_run):
     path, data, ds, _, _ = lines_run
     spec = parse_spec(path, data)
@@ -145,6 +147,7 @@ def test_lines_plot_shows_the_dataset(lines_run):
     assert any("altitude" in ax.get_xlabel() and "km" in ax.get_xlabel() for ax in axes)
 
 
+@pytest.mark.slow
 def test_map_sweep_and_plot(map_run):
     path, data, ds, png = map_run
     assert png.exists() and ds.sizes == {"altitude": 3, "tether_diameter": 4}
@@ -167,6 +170,7 @@ def test_map_sweep_and_plot(map_run):
     np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), crit[:, 0] / 1e-3)
 
 
+@pytest.mark.slow
 def test_other_physical_axes(tmp_path):
     # A System input (Young's modulus) and an NRLMSIS input (F10.7) as axes: one table
     # case per F10.7 value, exact there.
@@ -194,6 +198,7 @@ values = [5e9, 2e10]
     assert float(ds.lam.sel(f107=80.0, youngs_modulus=2e10)) != got
 
 
+@pytest.mark.slow
 def test_bad_points_are_nan_with_status(tmp_path):
     text = """
 [fixed]
@@ -286,6 +291,7 @@ def test_shipped_sweeps_exist():
             "altitude-diameter-solar-max", "altitude-exponential-note"} <= names
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("tetherjax._cli.sweep") is None,
                     reason="the sweep CLI is not installed")
 def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
@@ -304,6 +310,7 @@ def test_cli_runs_a_physical_sweep_and_reports_errors(tmp_path, capsys):
     assert "bad.toml" in err and "mass = -3.0 kg" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_physical_sweep_store_dry_run_and_resume_after_a_kill(tmp_path, monkeypatch):
     """A physical sweep through the one engine: --dry-run sizes it, --store writes it
     block by block, and a run killed after two blocks resumes to the same store as an

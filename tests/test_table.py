@@ -39,6 +39,7 @@ def reference_lam(atm, h):
 CASES = [("solar-min", False), ("solar-max", False), ("moderate", True)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset, average", CASES)
 def test_table_accuracy_against_direct_pymsis(preset, average):
     atm = tj.MSISAtmosphere.from_preset(preset, orbit_average=average)
@@ -57,6 +58,7 @@ def test_table_accuracy_against_direct_pymsis(preset, average):
     assert np.max(np.abs(err_lam)) <= 1e-4, err_lam
 
 
+@pytest.mark.slow
 def test_table_is_traceable_and_its_lambda_is_its_own_gradient():
     table = tj.MSISAtmosphere.from_preset("moderate").tabulate()
     h = jnp.linspace(100e3, 800e3, 7)
@@ -133,6 +135,7 @@ def level_table():
                                               altitude_range=(100e3, 500e3))
 
 
+@pytest.mark.slow
 def test_gradients_of_margin_and_growth_match_host_finite_differences(level_table):
     modulus = tj._physics.system.NOTE_HARDWARE["youngs_modulus"]
     x0 = jnp.array([ALT, 500.0, 1.2e-3, modulus, 140.0])
@@ -158,6 +161,7 @@ def test_gradients_of_margin_and_growth_match_host_finite_differences(level_tabl
         np.testing.assert_allclose(jac[:, k], fd, rtol=2e-2, err_msg=names[k])
 
 
+@pytest.mark.slow
 def test_gradients_of_critical_inputs_match_host_finite_differences(level_table):
     def crit_ea(x):
         return tj.critical_value(
@@ -184,6 +188,7 @@ def test_gradients_of_critical_inputs_match_host_finite_differences(level_table)
     assert abs(value / float(host.value) - 1) < 1e-3
 
 
+@pytest.mark.slow
 def test_critical_diameter_gradient_is_the_implicit_one(level_table):
     """d(critical tether diameter)/d(altitude, mass, modulus, F10.7) by the implicit
     function theorem equals central differences of the same (tabulated) solve."""

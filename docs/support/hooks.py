@@ -6,12 +6,19 @@
   into one mkdocstrings directive per public name of ``tetherjax`` on that topic
   (``api_topics.py``); a public name that no topic claims stops the build, so the API
   reference can never miss a name.
+* Logs how long each page took to render (its executed code included), so that a slow
+  build names its slow pages (``mkdocs build`` prints them at INFO level).
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
+import time
+
+_LOG = logging.getLogger("mkdocs.hooks.tetherjax")
+_STARTED: dict[str, float] = {}
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -27,8 +34,16 @@ def on_config(config, **kwargs):
 def on_page_markdown(markdown, page, config, files, **kwargs):
     import re
 
+    _STARTED[page.file.src_uri] = time.perf_counter()
     if "<!-- api-reference" not in markdown:
         return markdown
     import api_topics
 
     return re.sub(r"<!-- api-reference: (\w+) -->", lambda m: api_topics.page_markdown(m.group(1)), markdown)
+
+
+def on_page_content(html, page, config, files, **kwargs):
+    started = _STARTED.pop(page.file.src_uri, None)
+    if started is not None:
+        _LOG.info("page %s rendered in %.1f s", page.file.src_uri, time.perf_counter() - started)
+    return html
