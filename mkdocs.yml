@@ -52,7 +52,11 @@ markdown_extensions:
   - pymdownx.arithmatex
 nav:
   - Getting started: index.md
-  - Tutorials: tutorials.md
+  - Tutorials:
+      - tutorials.md
+      - My tether: tutorials/my-tether.md
+      - My own model: tutorials/my-own-model.md
+      - A billion-point map: tutorials/billion-point-map.md
   - The Note reproduced: paper.md
   - Stability maps: maps.md
   - Boundaries and gradients: boundaries.md

@@ -1,9 +1,10 @@
 """Nonlinear check of the Hopf criticality (issue 13): long runs of the full Eqs. (1)-(8)
 just past and just below the exact boundary λ*, against the leading-order limit cycle
-of ``tj.criticality``.  Writes docs/criticality-nonlinear.png and prints the table the
-README quotes.
+of ``tj.criticality``.  Writes OUT/criticality-nonlinear.png and prints the table the
+criticality page shows (the documentation build runs it with ``--docs``).
 
-    PYTHONPATH=src python docs/criticality_nonlinear.py            # ~10-20 min on 2 cores
+    python docs/criticality_nonlinear.py -o results            # the full set
+    python docs/criticality_nonlinear.py --docs -o results     # the build's shorter set
 
 Runs near λ* grow slowly: the mode's rate is μ = μ' λ* δ with δ = (λ − λ*)/λ*, so each
 run lasts a few 1/μ (sized from the transversality μ' of tj.criticality), up to ~1e4
@@ -88,7 +89,7 @@ def supercritical(deltas):
     return c, rows
 
 
-def subcritical(delta_past=1e-2, delta_below=-5e-4):
+def subcritical(delta_past=1e-2, delta_below=-5e-4, below_span=2.0):
     base = tj.Params.paper()
     c = tj.criticality(base, "lam", 1e-6, 1e-3)
     lam_star = float(c.value)
@@ -122,26 +123,28 @@ def subcritical(delta_past=1e-2, delta_below=-5e-4):
     p = tj.Params.paper(lam=lam_star * (1 + delta_below))
     pred = k * np.sqrt(-delta_below * lam_star)
     mu = mu1 * lam_star * delta_below
-    t_final = 2.0 / abs(mu)
+    t_final = below_span / abs(mu)
     t0 = time.time()
     starts = [0.75 * pred.max(), 1.33 * pred.max()]
-    y0 = jnp.stack([tj.initial_from_mode(p, amplitude=a) for a in starts])
-    # stop_on_slack=False: the slack event's bisection can fail to bracket on the run
-    # that grows (seen with diffrax 0.7); slack is flagged from the output grid instead
-    # and the amplitude is cut there.
-    sol = tj.simulate(p, y0, t_final, num_points=4001, rtol=RTOL, max_steps=40_000_000,
-                      stop_on_slack=False)
-    amp = np.array(tj.mode_amplitude(p, sol.deviation))
-    for j in range(2):
-        if bool(sol.slack[j]):
-            amp[j][np.asarray(sol.ts[j]) > float(sol.t_slack[j])] = np.nan
-    out["below"] = dict(delta=delta_below, ts=np.asarray(sol.ts[0]), amp=amp, pred=pred,
-                        starts=starts, slack=np.asarray(sol.slack))
+    # One run per start, each stopped where its tether goes slack (past that the model
+    # of Eq. (3) would push): batched, the run that grows would go on, slack, to t_final.
+    amp, slack, t_slack = [], [], []
+    for start in starts:
+        y0 = tj.initial_from_mode(p, amplitude=start)
+        sol = tj.simulate(p, y0, t_final, num_points=4001, rtol=RTOL, max_steps=40_000_000)
+        amp.append(np.asarray(tj.mode_amplitude(p, sol.deviation)))
+        slack.append(bool(sol.slack))
+        t_slack.append(float(sol.t_slack))
+        ts = np.asarray(sol.ts)
+    amp = np.array(amp)
+    out["below"] = dict(delta=delta_below, ts=ts, amp=amp, pred=pred, starts=starts,
+                        slack=np.array(slack))
     for j, s in enumerate(starts):
         a = amp[j][np.isfinite(amp[j])]
         print(f"  below lambda*, delta = {delta_below:+.0e}: predicted unstable cycle x {pred[0]:.1f} m, "
-              f"z {pred[1]:.1f} m; start {s:.1f} m -> {a[-1]:.1f} m after {t_final:.3e} s"
-              f"{' (slack at t = %.3e s)' % float(sol.t_slack[j]) if bool(sol.slack[j]) else ''}")
+              f"z {pred[1]:.1f} m; start {s:.1f} m -> {a[-1]:.1f} m "
+              + (f"when its tether went slack at t = {t_slack[j]:.3e} s" if slack[j]
+                 else f"after {t_final:.3e} s (taut throughout)"))
     print(f"    ({time.time() - t0:.0f} s wall)")
     return c, out
 
@@ -182,25 +185,29 @@ def plot(c_sup, rows, c_sub, sub, path):
     fig.savefig(path, dpi=80)
 
 
-def main():
-    import pickle
+def main(argv=None):
+    import argparse
     from pathlib import Path
 
-    cache = Path("results/criticality_nonlinear_supercritical.pkl")
-    if "--reuse" in sys.argv and cache.exists():
-        c_sup, rows = pickle.loads(cache.read_bytes())
-        print(f"supercritical rows reused from {cache}")
-        for r in rows:
-            print(f"  delta = {r['delta']:7.1e}: x predicted {r['pred'][0]:9.1f} m, measured "
-                  f"{r['meas'][0, 0]:9.1f} / {r['meas'][1, 0]:9.1f} m; z predicted {r['pred'][1]:9.1f} m, "
-                  f"measured {r['meas'][0, 1]:9.1f} / {r['meas'][1, 1]:9.1f} m")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-o", "--output", default="results", help="folder for criticality-nonlinear.png")
+    ap.add_argument("--docs", action="store_true",
+                    help="the documentation build's shorter set: supercritical delta = 1e-2, 3e-2, "
+                         "1e-1 and the subcritical runs below lambda* at delta = -1e-3 for 1/|mu| (the full "
+                         "set adds delta = 1e-3, 3e-3 and runs below at -5e-4 for 2/|mu|; each run "
+                         "lasts ~1/delta)")
+    args = ap.parse_args(argv)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    if args.docs:
+        c_sup, rows = supercritical([1e-2, 3e-2, 1e-1])
+        c_sub, sub = subcritical(delta_below=-1e-3, below_span=1.0)
     else:
         c_sup, rows = supercritical([1e-3, 3e-3, 1e-2, 3e-2, 1e-1])
-        cache.parent.mkdir(exist_ok=True)
-        cache.write_bytes(pickle.dumps((jax.device_get(c_sup), rows)))
-    c_sub, sub = subcritical()
-    plot(c_sup, rows, c_sub, sub, "docs/criticality-nonlinear.png")
-    print("wrote docs/criticality-nonlinear.png")
+        c_sub, sub = subcritical()
+    plot(c_sup, rows, c_sub, sub, out / "criticality-nonlinear.png")
+    print(f"wrote {out / 'criticality-nonlinear.png'} ({time.time() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from tetherjax._output.maps import (
     APPROX_LABEL,
     EXACT_CONTOUR_LABEL,
     EXACT_LABEL,
+    GROWTH_CONTOUR_LABEL,
     INVALID_LABEL,
     format_value,
     plot_map,
@@ -132,6 +133,33 @@ def test_plane_without_lambda_draws_the_boundary_contours(cube):
     np.testing.assert_allclose(crit, lam, rtol=0.1)
     assert EXACT_CONTOUR_LABEL in legend_texts(fig) and APPROX_LABEL in legend_texts(fig)
     assert "lambda" in fig._suptitle.get_text()  # the plane's λ is stated
+
+
+def test_a_model_map_draws_the_solved_boundary_in_the_models_units():
+    # A dimensionless self-excited oscillator: its Hopf boundary is μ = ζ exactly. The
+    # map draws the zero level of the growth rate between grid points (not the
+    # staircase of the 0/1 classification), labels the axes without a "(1)" unit and
+    # its growth rate per the model's time unit, not 1/s.
+    import jax.numpy as jnp
+
+    def f(t, x, p):
+        return jnp.stack([x[1], (p["mu"] - p["zeta"]) * x[1] - x[0] ** 2 * x[1] - x[0]])
+
+    model = tj.Model(name="osc", vector_field=f, parameters={"mu": 0.0, "zeta": 0.05},
+                     equilibrium=lambda p: jnp.zeros(2) * p["mu"])
+    ds = tj.sweep({"mu": np.linspace(-0.2, 0.3, 41), "zeta": np.linspace(0.0, 0.2, 33)}, model=model,
+                  quiet=True)
+    fig = plot_map(ds, "mu", "zeta")
+    (contour,) = artists(fig, "growth_contour")
+    vertices = np.concatenate([path.vertices for path in contour.get_paths()])
+    assert vertices.shape[0] > 5
+    # Linear interpolation of a growth rate that is linear across μ = ζ: on the line.
+    np.testing.assert_allclose(vertices[:, 0], vertices[:, 1], atol=1e-9)
+    assert GROWTH_CONTOUR_LABEL in legend_texts(fig) and not artists(fig, "stable_contour")
+    (panel,) = panels(fig)
+    assert (panel.get_xlabel(), panel.get_ylabel()) == ("mu", "zeta")
+    colorbar = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    assert "(1/time)" in colorbar[0].get_ylabel() and "1/s" not in colorbar[0].get_ylabel()
 
 
 def test_one_dimensional_sweep_is_a_line(cube):

@@ -231,6 +231,8 @@ def test_shipped_sweep_files_are_valid():
     assert list(specs["paper-lambda-rho"].axes) == ["lam", "rho_cds_m"]
     assert specs["paper-lambda-rho"].fixed == {"ea_m": 20.0}
     assert set(specs["paper-3d"].axes) == {"lam", "ea_m", "rho_cds_m"}
+    # The billion-point tutorial's file: 1000³ points of the exact verdict only.
+    assert specs["billion"].n_points == 10**9 and specs["billion"].quantities == ("stable",)
     # The Note's values lie inside the planes.
     for spec in (quick, specs["paper-3d"]):
         assert spec.axes["lam"].min() < 2e-5 < 1.5e-4 < spec.axes["lam"].max()

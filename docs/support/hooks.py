@@ -6,6 +6,9 @@
   into one mkdocstrings directive per public name of ``tetherjax`` on that topic
   (``api_topics.py``); a public name that no topic claims stops the build, so the API
   reference can never miss a name.
+* Starts making the site's figures in the background before the first page renders
+  (``figures.py``: each figure is a command's output, cached by input hash); the
+  pages' ``figures.figure(...)`` blocks leave placeholders that ``on_post_page`` fills.
 * Logs how long each page took to render (its executed code included), so that a slow
   build names its slow pages (``mkdocs build`` prints them at INFO level).
 """
@@ -29,6 +32,18 @@ def on_config(config, **kwargs):
     os.environ.setdefault("MPLBACKEND", "Agg")
     os.environ.setdefault("TETHERJAX_DOCS_BUILD", "1")
     return config
+
+
+def on_pre_build(config, **kwargs):
+    import figures
+
+    figures.start(os.path.dirname(os.path.abspath(config.config_file_path)))
+
+
+def on_post_page(output, page, config, **kwargs):
+    import figures
+
+    return figures.fill(output)
 
 
 def on_page_markdown(markdown, page, config, files, **kwargs):

@@ -6,7 +6,7 @@ through its object-oriented API on an Agg canvas, so plotting neither needs a di
 nor changes the user's pyplot backend.
 
 Every artist that carries data has a ``gid`` naming it (``"quantity"``, ``"invalid"``,
-``"lambda_crit"``, ``"lambda_crit_approx"``, ``"stable_contour"``,
+``"lambda_crit"``, ``"lambda_crit_approx"``, ``"stable_contour"``, ``"growth_contour"``,
 ``"approx_contour"``), so tests and users can find what a figure shows.
 """
 
@@ -66,6 +66,7 @@ QUANTITY_LABELS: dict[str, str] = {
 
 EXACT_LABEL = r"exact boundary $\lambda^*$ (Routh-Hurwitz)"
 EXACT_CONTOUR_LABEL = "exact stability boundary (Routh-Hurwitz)"
+GROWTH_CONTOUR_LABEL = "stability boundary (max Re s = 0, between grid points)"
 APPROX_LABEL = "Eq. (21) approximation"
 INVALID_LABEL = "no steady state (invalid)"
 STABLE_COLOR = "#4393c3"
@@ -112,7 +113,20 @@ def _axis_label(ds: "xr.Dataset", dim: str) -> str:
     attrs = ds[dim].attrs
     name = attrs.get("long_name", dim)
     units = attrs.get("units")
-    return f"{name} ({units})" if units else str(name)
+    return f"{name} ({units})" if units and units != "1" else str(name)
+
+
+def _quantity_label(ds: "xr.Dataset", quantity: str) -> str:
+    """The colour bar's label: the Note's wording, with the units the dataset declares
+    (a model's growth rate is per its own time unit, "1/time", not 1/s)."""
+    label = QUANTITY_LABELS.get(quantity, quantity)
+    units = ds[quantity].attrs.get("units") if quantity in ds else None
+    if units and quantity in UNITS_IN_LABELS and units != UNITS_IN_LABELS[quantity]:
+        label = label.replace(f"({UNITS_IN_LABELS[quantity]})", f"({units})")
+    return label
+
+
+UNITS_IN_LABELS = {"growth_rate": "1/s", "frequency": "rad/s"}
 
 
 def _symbol(ds: "xr.Dataset", dim: str) -> str:
@@ -331,12 +345,13 @@ def plot_map(
             ]
         elif mesh is not None:
             bar = fig.colorbar(mesh, ax=axs, shrink=0.9, pad=0.02)
-            label = QUANTITY_LABELS.get(quantity, quantity)
+            label = _quantity_label(ds, quantity)
             if quantity == "growth_rate":
                 label += "\nred: unstable (grows)   blue: stable (decays)"
             bar.set_label(label)
-        if drawn & {"lambda_crit", "stable_contour"}:
-            label = EXACT_LABEL if "lambda_crit" in drawn else EXACT_CONTOUR_LABEL
+        if drawn & {"lambda_crit", "stable_contour", "growth_contour"}:
+            label = (EXACT_LABEL if "lambda_crit" in drawn
+                     else EXACT_CONTOUR_LABEL if "stable_contour" in drawn else GROWTH_CONTOUR_LABEL)
             handles.append(Line2D([], [], color=EXACT_COLOR, lw=2, label=label))
         if drawn & {"lambda_crit_approx", "approx_contour"}:
             handles.append(Line2D([], [], color=APPROX_COLOR, lw=1.8, ls="--", label=APPROX_LABEL))
@@ -405,6 +420,16 @@ def _boundaries(ax, view: "xr.Dataset", x: str, y: str) -> set[str]:
     # field draws it without the staircase of a contour of the 0/1 classification.
     if "lambda_crit" in view and lam is not None:
         level_contour("lambda_crit", "stable_contour", colors=EXACT_COLOR, linewidths=2)
+    elif "growth_rate" in view and view.growth_rate.dims and set(view.growth_rate.dims) <= {x, y}:
+        # Without λ* (a model's sweep, or a plane at one λ without it): the zero level
+        # of the growth rate max Re s, which is continuous across the boundary, drawn
+        # between grid points, instead of the staircase of the 0/1 classification.
+        rate = view.growth_rate.broadcast_like(view.valid).transpose(y, x).values.astype(np.float64)
+        rate[~view.valid.transpose(y, x).values] = np.nan
+        finite = rate[np.isfinite(rate)]
+        if finite.size and finite.min() < 0.0 < finite.max():
+            ax.contour(xs, ys, rate, levels=[0.0], colors=EXACT_COLOR, linewidths=2).set_gid("growth_contour")
+            drawn.add("growth_contour")
     elif "stable" in view:
         stable = view.stable.transpose(y, x).values.astype(np.float64)
         stable[~view.valid.transpose(y, x).values] = np.nan

@@ -160,6 +160,7 @@ def model_sweep(
     import xarray as xr
 
     from .. import __version__
+    from .._output.units import with_unit
     from .grid import infer_spacing
     from .tiles import _progress
 
@@ -207,7 +208,7 @@ def model_sweep(
         "model": model.name,
         "tetherjax_version": __version__,
         "swept": " ".join(names),
-        "fixed_parameters": "; ".join(f"{n} = {v:.10g} {model.units[n]}" for n, v in fixed_values.items()),
+        "fixed_parameters": "; ".join(with_unit(f"{n} = {v:.10g}", model.units[n]) for n, v in fixed_values.items()),
     }
     for n, v in fixed_values.items():
         ds_attrs[f"fixed_{n}"] = v

@@ -20,6 +20,7 @@ import numpy as np
 from .._equilibrium.steady_state import assumptions_hold, equilibrium, lam_in_range
 from .._model.params import Params
 from .._numerics.compilation import kernel_jit
+from .._output.units import with_unit
 from .._spectrum.quartic import least_stable_mode
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
 from .grid import _EQUILIBRIUM_FIELDS, _MODE_FIELDS, _Plan, _Tiling, infer_spacing
@@ -317,7 +318,7 @@ def _dataset(
         "tetherjax_version": __version__,
         "swept": " ".join(names),
         "fixed_parameters": "; ".join(
-            f"{n} = {v:.10g} {plan.axis_units(n)[0]}" for n, v in fixed_only.items()
+            with_unit(f"{n} = {v:.10g}", plan.axis_units(n)[0]) for n, v in fixed_only.items()
         ),
     }
     for n, v in fixed_only.items():
