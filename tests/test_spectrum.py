@@ -283,7 +283,9 @@ from tests.domain import random_params
 
 p = random_params(np.random.default_rng(0), 3 * 4096 + 8)
 flat = {f: np.asarray(getattr(p, f)) for f in tj.FIELDS}
-kernels = {"growth_rate": tj.growth_rate, "eigenvalues": tj.eigenvalues, "is_stable": tj.is_stable}
+kernels = {"growth_rate": tj.growth_rate, "eigenvalues": tj.eigenvalues, "is_stable": tj.is_stable,
+           "lambda_crit": tj.lambda_crit, "frequency": lambda q: tj.least_stable_mode(q).frequency,
+           "X": lambda q: tj.equilibrium(q).X}
 ref = {k: np.asarray(fn(p)) for k, fn in kernels.items()}
 layouts = [(AxisType.Auto, (4,), P("a"), None), (AxisType.Auto, (2, 2), P("a", "b"), (2, -1)),
            (AxisType.Explicit, (2,), P("a"), None), (AxisType.Explicit, (2, 2), P("b", None), (4, -1))]
@@ -296,19 +298,33 @@ if True:
         with jax.set_mesh(mesh):
             for k, fn in kernels.items():
                 out = np.asarray(fn(q)).reshape(ref[k].shape)
-                if k == "eigenvalues":  # an XLA fusion may round the last bit differently
-                    np.testing.assert_allclose(out, ref[k], rtol=1e-15, atol=0)
-                else:
-                    np.testing.assert_array_equal(out, ref[k])
+                np.testing.assert_array_equal(out, ref[k])
+# Any subset of the fields sharded, the others scalars or plain arrays: the same bits
+# as the one-device call with the same values (each device runs the one-device
+# program on its block).
+mesh = jax.make_mesh((4,), ("a",), devices=jax.devices()[:4])
+sh = NamedSharding(mesh, P("a"))
+paper = tj.Params.paper()
+rng = np.random.default_rng(5)
+for trial in range(8):
+    sharded = [f for f in tj.FIELDS if rng.random() < 0.5] or ["lam"]
+    arrays = [f for f in tj.FIELDS if f not in sharded and rng.random() < 0.5]
+    value = lambda f: flat[f] if f in sharded or f in arrays else getattr(paper, f)
+    one = tj.Params(**{f: value(f) for f in tj.FIELDS})
+    many = tj.Params(**{f: jax.device_put(flat[f], sh) if f in sharded else value(f) for f in tj.FIELDS})
+    for k, fn in kernels.items():
+        a, b = np.asarray(fn(one)), np.asarray(fn(many))
+        assert np.array_equal(a, b, equal_nan=True), (k, sharded, arrays, np.mean(a != b))
 print("ok")
 """
 
 
 @pytest.mark.slow
 def test_elementwise_kernels_on_inputs_sharded_over_devices(tmp_path):
-    """growth_rate, least_stable_mode, eigenvalues and is_stable on inputs sharded over
-    2 and 4 forced host devices, auto and explicit meshes, several layouts: the same
-    results as unsharded (bit for bit, eigenvalues to the last bit)."""
+    """growth_rate, least_stable_mode, eigenvalues, is_stable, lambda_crit and the
+    equilibrium on inputs sharded over 2 and 4 forced host devices, auto and explicit
+    meshes, several layouts, and with any subset of the fields sharded (the rest
+    scalars or unsharded arrays): the same results as unsharded, bit for bit."""
     import os
     import subprocess
     import sys

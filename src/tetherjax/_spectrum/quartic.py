@@ -34,7 +34,11 @@ fresh 64-MB array costs the operating system's page faults at every call).  A ca
 the top level runs the main path alone and the guarded program only if an element
 failed (:func:`~tetherjax._spectrum.split.two_stage`), so that the guard's working
 memory is not allocated at every call.  No tiles, no gather, no prefix sum: the
-kernels work on inputs of any shape and sharding, bit-identical across batch sizes.
+kernels work on inputs of any shape and sharding, bit-identical across batch sizes
+and shardings: a top-level call on fields sharded over several devices runs each
+device's block through the one-device program (``jax.shard_map``, in
+:func:`~tetherjax._numerics.compilation.kernel_jit`), whichever fields are sharded and
+whichever are scalars.
 
 """
 
