@@ -12,9 +12,16 @@ same random parameter points (the Note's three groups, other fields the Note's):
   ... out=                the same, written into the previous result's memory (donated)
   tetherjax.growth_rate   largest real part
   tetherjax.is_stable     Routh-Hurwitz, elementwise over random points
+  ...least_stable_mode    growth rate and frequency of the least stable mode
   numpy.linalg.eigvals    stacked (N, 4, 4) state matrices, LAPACK   (N <= --baseline-max)
   jnp.linalg.eigvals      under jit, LAPACK through XLA              (N <= --baseline-max)
   python loop             numpy.linalg.eig one matrix at a time      (--loop-n points)
+  jax.jit(tetherjax.X)    the kernels inside a user's own jit (the in-graph guard)
+  tetherjax.sweep         the sweep engine's growth rate and frequency on a grid of N
+                          (against least_stable_mode: host copy and Dataset included)
+
+The column t/top is a row's time per point over the top-level kernel's (a user's jit,
+the sweep); the load average at the end of the run is printed beside the table.
 
 plus is_stable on a cube grid built inside the kernel from three 1-D axes.  Sizes above
 the chunk size are evaluated chunk by chunk (memory stays bounded).  Speed-ups are
@@ -85,9 +92,32 @@ def child(n: int, baseline_max: int, loop_n: int, grid: int) -> dict:
         ("tetherjax.eigenvalues", tj.eigenvalues),
         ("tetherjax.growth_rate", tj.growth_rate),
         ("tetherjax.is_stable", tj.is_stable),
+        ("tetherjax.least_stable_mode", tj.least_stable_mode),
     ):
         first, run = _timed(fn, p)
         rows[name] = {"compile_s": max(first - run, 0.0), "run_s": run * calls}
+    # Inside a user's own jax.jit: the kernels are traced into the caller's program,
+    # with the in-graph guard (the two-stage call is the top level's).
+    for name, fn in (("eigenvalues", tj.eigenvalues), ("growth_rate", tj.growth_rate), ("is_stable", tj.is_stable)):
+        first, run = _timed(jax.jit(lambda q, fn=fn: fn(q)), p)
+        rows[f"jax.jit(tetherjax.{name})"] = {"compile_s": max(first - run, 0.0), "run_s": run * calls,
+                                              "top_level": f"tetherjax.{name}"}
+    # The sweep engine's spectrum quantities on a grid of as many points (λ × EA/m,
+    # the Note's drag): growth rate and frequency, no store, no progress bar.
+    side = int(round(chunk ** 0.5))
+    axes = {"lam": np.geomspace(1e-7, 1e-3, side), "ea_m": np.geomspace(0.5, 1e3, side)}
+    start = time.perf_counter()
+    tj.sweep(axes, quantities=["growth_rate", "frequency"], quiet=True)
+    first = time.perf_counter() - start
+    runs = []
+    for _ in range(3):
+        start = time.perf_counter()
+        tj.sweep(axes, quantities=["growth_rate", "frequency"], quiet=True)
+        runs.append(time.perf_counter() - start)
+    run = sorted(runs)[1]
+    rows[f"tetherjax.sweep growth+frequency {side}^2"] = {
+        "compile_s": max(first - run, 0.0), "run_s": run, "points": side * side,
+        "top_level": "tetherjax.least_stable_mode"}
     # The same eigenvalues written into the previous result's memory (out=, donated):
     # no fresh 64-MB output for the operating system to map and zero at each call.
     held = [tj.eigenvalues(p)]
@@ -199,6 +229,7 @@ def main() -> None:
                 "x_numpy": (rate[k] / base_np if base_np else float("nan")),
                 "x_jnp": (rate[k] / base_jnp if base_jnp else float("nan")),
                 "x_loop": (rate[k] / base_loop if base_loop else float("nan")),
+                "time_vs_top_level": (rate[v["top_level"] + tag] / rate[k] if v.get("top_level") else float("nan")),
                 "baseline": star,
                 "max_rel_err": v.get("max_rel_err", float("nan")),
                 "disagreements": v.get("disagreements", ""),
@@ -207,15 +238,21 @@ def main() -> None:
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"
     import jax
 
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"\nMachine: {machine}; jax {jax.__version__}, float64; loop interleaving: {results[0]['interleaving']}")
-    head = f"{'N':>10} {'method':<30} {'compile s':>9} {'run s':>9} {'points/s':>10} {'x numpy':>8} {'x jnp':>8} {'x loop':>8} {'rel err':>8} {'peak MB':>8}"
+    print(f"Load average (1/5/15 min) at the end of the run: {load}")
+    head = (f"{'N':>10} {'method':<40} {'compile s':>9} {'run s':>9} {'points/s':>10} {'x numpy':>8} {'x jnp':>8} "
+            f"{'x loop':>8} {'t/top':>6} {'rel err':>8} {'peak MB':>8}")
     print(head)
     for r in table:
-        print(f"{r['N']:>10.0e} {r['method']:<30} {r['compile_s']:>9.3f} {r['run_s']:>9.4f} {r['points_per_s']:>10.3g} "
+        print(f"{r['N']:>10.0e} {r['method']:<40} {r['compile_s']:>9.3f} {r['run_s']:>9.4f} {r['points_per_s']:>10.3g} "
               f"{r['x_numpy']:>7.1f}{r['baseline'] or ' '} {r['x_jnp']:>7.1f}{r['baseline'] or ' '} {r['x_loop']:>8.0f} "
-              f"{r['max_rel_err']:>8.1e} {r['peak_rss_mb']:>8.0f}")
+              f"{r['time_vs_top_level']:>6.2f} {r['max_rel_err']:>8.1e} {r['peak_rss_mb']:>8.0f}")
+    print("t/top: a row's time per point over the top-level call's (a user's jax.jit, the sweep engine)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    for r in table:
+        r["load_average"] = load
     with open(out / "spectrum.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table[0]))
         writer.writeheader()

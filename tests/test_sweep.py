@@ -134,6 +134,43 @@ def test_chunked_equals_unchunked_bit_for_bit(grid):
     assert_bit_identical(grid, chunked)
 
 
+def test_a_chunk_whose_main_path_failed_is_computed_again_with_the_guard(grid, monkeypatch):
+    # The chunks run the spectrum's main path alone (no guard's temporaries in the
+    # program) and report whether it failed anywhere; such a chunk runs again guarded.
+    # With a zero split tolerance every point fails: the guard must answer each one,
+    # with the bits of the kernels' own guarded program at those points.
+    import jax
+
+    import tetherjax._spectrum.split as split
+    import tetherjax._sweep.tiles as tiles
+
+    calls = []
+    dispatch = tiles._Kernel._dispatch
+    monkeypatch.setattr(tiles._Kernel, "_dispatch",
+                        lambda self, f, p, guarded: calls.append(guarded) or dispatch(self, f, p, guarded))
+    normal = tj.sweep(AXES, quantities=["growth_rate", "frequency"], quiet=True, chunk_size=1)
+    assert calls and not any(calls)  # unguarded throughout: nothing failed
+    assert_bit_identical(normal[["growth_rate", "frequency", "valid"]],
+                         grid[["growth_rate", "frequency", "valid"]])
+    monkeypatch.setattr(split, "SPLIT_TOLERANCE", -1.0)
+    jax.clear_caches()
+    try:
+        calls.clear()
+        forced = tj.sweep(AXES, quantities=["growth_rate", "frequency"], quiet=True, chunk_size=1)
+        assert calls.count(True) == calls.count(False) >= 2  # every chunk again, guarded
+        index = random_points(forced.growth_rate.shape, 300, seed=3)
+        q = pointwise({n: forced[n].values for n in forced.growth_rate.dims}, {}, index)
+        mode = jax.jit(tj.least_stable_mode)(q)
+        at = tuple(index.T)
+        np.testing.assert_array_equal(forced.growth_rate.values[at], np.asarray(mode.growth_rate))
+        np.testing.assert_array_equal(forced.frequency.values[at], np.asarray(mode.frequency))
+        valid = forced.valid.values
+        assert np.isfinite(forced.growth_rate.values[valid]).all()
+    finally:
+        monkeypatch.undo()
+        jax.clear_caches()
+
+
 @pytest.mark.parametrize(
     "order",
     [("lam", "ea_m", "rho_cds_m"), ("rho_cds_m", "ea_m", "lam"), ("ea_m", "rho_cds_m"), ("lam",)],

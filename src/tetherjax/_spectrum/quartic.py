@@ -90,6 +90,7 @@ __all__ = [
     "eigenvalues",
     "growth_rate",
     "least_stable_mode",
+    "least_stable_mode_unguarded",
     "note_mode_shape",
     "polynomial_from_coefficients",
     "quartic_roots",
@@ -450,6 +451,14 @@ def least_stable_mode(p: Params) -> LeastStableMode:
         >>> print(f"growth {float(mode.growth_rate):.4e} 1/s at {float(mode.frequency):.4e} rad/s")
         growth 4.1495e-05 1/s at 2.2344e-03 rad/s
     """
+
+
+def least_stable_mode_unguarded(p: Params) -> tuple[LeastStableMode, jax.Array]:
+    """The main path of :func:`least_stable_mode` alone, for a caller that runs it
+    again with the guard where this reports a failure (the sweep's chunks, which then
+    carry no guard's temporaries): the mode, and whether any element failed (the
+    modes are then not to be used)."""
+    return _least_stable_mode_first(p)
 
 
 def _unit_phase(u: jax.Array) -> jax.Array:

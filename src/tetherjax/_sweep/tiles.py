@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,14 +21,14 @@ from .._equilibrium.steady_state import assumptions_hold, equilibrium, lam_in_ra
 from .._model.params import Params
 from .._numerics.compilation import kernel_jit
 from .._output.units import with_unit
-from .._spectrum.quartic import least_stable_mode
+from .._spectrum.quartic import least_stable_mode, least_stable_mode_unguarded
 from .._stability.routh_hurwitz import lambda_crit, lambda_crit_approx, lambda_form, stable_in_lambda
 from .grid import _EQUILIBRIUM_FIELDS, _MODE_FIELDS, _Plan, _Tiling, infer_spacing
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
 
-@kernel_jit(static_argnames=("other", "other_shape", "tiling", "wanted", "lam_swept", "input_map"))
+@kernel_jit(static_argnames=("other", "other_shape", "tiling", "wanted", "lam_swept", "input_map", "guarded"))
 def _sweep_chunk(
     first_tile: jax.Array,
     other_axes: tuple[jax.Array, ...],
@@ -42,15 +42,20 @@ def _sweep_chunk(
     wanted: frozenset[str],
     lam_swept: bool,
     input_map: Any = None,
+    guarded: bool = True,
 ):
     """One chunk of a sweep: tiles ``first_tile .. first_tile + m - 1``.
 
     The grid is built here from the 1-D axes: tile index -> flat index of the other
     axes -> per-axis indices -> gathered values.  Indices past the end (the padding
     of the last tile and chunk) are clipped and the host discards them.  Returns
-    ``(full, outer, lam_ok)``: arrays of shape (m, T_k, T_l) for the λ-dependent
-    quantities, (m, T_k) for the λ-free ones (and the λ-free part of ``valid``), and
-    the λ part of ``valid``, (m, T_l).
+    ``(full, outer, lam_ok, failed)``: arrays of shape (m, T_k, T_l) for the
+    λ-dependent quantities, (m, T_k) for the λ-free ones (and the λ-free part of
+    ``valid``), the λ part of ``valid``, (m, T_l), and whether the spectrum's main path
+    failed at some point.  Unguarded (``guarded=False``), the least stable mode is the
+    main path alone, without the guard's temporaries in the program; where ``failed``
+    the caller runs the chunk again guarded (:meth:`_Kernel.fetch`).  Both run the
+    same main-path fusion, so a point's result is the same bits either way.
 
     With an ``input_map`` (hashable, static; ``aux`` its traced data) the gathered
     columns are physical inputs, and ``input_map(columns, aux)`` returns the Params at
@@ -82,8 +87,12 @@ def _sweep_chunk(
     full: dict[str, jax.Array] = {}
     if "stable" in wanted:
         full["stable"] = stable_in_lambda(form, lam)
+    failed = jnp.zeros((), dtype=bool)
     if wanted & set(_MODE_FIELDS):
-        mode = least_stable_mode(p_outer.replace(lam=lam))
+        if guarded:
+            mode = least_stable_mode(p_outer.replace(lam=lam))
+        else:
+            mode, failed = least_stable_mode_unguarded(p_outer.replace(lam=lam))
         for name in _MODE_FIELDS:
             if name in wanted:
                 full[name] = getattr(mode, name)
@@ -108,7 +117,7 @@ def _sweep_chunk(
         lam_ok = lam_in_range(lam)[:, 0, :]
     else:
         lam_ok = jnp.ones((m, t_l), dtype=bool)
-    return full, outer, lam_ok
+    return full, outer, lam_ok, failed
 
 
 
@@ -137,6 +146,7 @@ class _Kernel:
             wanted=frozenset(plan.wanted - {"valid"}),
             lam_swept=plan.lam_swept,
             input_map=plan.input_map,
+            guarded=False,
         )
         fixed = {n: v for n, v in fixed.items() if n != "lam" or plan.input_map is not None}
         if self.n == 1:
@@ -144,7 +154,7 @@ class _Kernel:
             self.aux = jax.tree.map(jnp.asarray, aux)
         else:
             self.mesh = _sharding.mesh(devices)
-            self.fn = _sharded_chunk(devices, **self.static)
+            self.fn = _sharded_chunk(devices, **self.static)  # unguarded (see fetch)
             self.fixed = {n: _sharding.stacked(self.mesh, np.full(self.n, v)) for n, v in fixed.items()}
             # The input map's data (the atmosphere table), one copy per device.
             self.aux = jax.tree.map(
@@ -166,20 +176,40 @@ class _Kernel:
         )
         return other_axes, stacked(self.mesh, np.stack([a[1] for a in axes]))
 
-    def run(self, firsts: list[int], placed):
-        """Dispatch (asynchronously) chunks starting at tiles ``firsts`` (D of them)."""
-        other_axes, lam_axis = placed
-        if self.n == 1:
-            return _sweep_chunk(firsts[0], other_axes, lam_axis, self.fixed, self.aux, **self.static)
-        firsts_d = np.asarray(firsts, dtype=np.int64)
-        return self.fn(firsts_d, other_axes, lam_axis, self.fixed, self.aux)
+    def run(self, firsts: list[int], placed) -> "_Pending":
+        """Dispatch (asynchronously) chunks starting at tiles ``firsts`` (D of them),
+        by the unguarded program."""
+        return _Pending(list(firsts), placed, self._dispatch(firsts, placed, guarded=False))
 
-    def fetch(self, result) -> list[tuple[dict, dict, np.ndarray]]:
-        """The host copy of a step's results, one ``(full, outer, lam_ok)`` per device."""
-        host = jax.tree.map(np.asarray, result)
+    def _dispatch(self, firsts: list[int], placed, guarded: bool):
+        other_axes, lam_axis = placed
+        static = dict(self.static, guarded=guarded)
+        if self.n == 1:
+            return _sweep_chunk(firsts[0], other_axes, lam_axis, self.fixed, self.aux, **static)
+        fn = self.fn if not guarded else _sharded_chunk(self.devices, **static)
+        firsts_d = np.asarray(firsts, dtype=np.int64)
+        return fn(firsts_d, other_axes, lam_axis, self.fixed, self.aux)
+
+    def fetch(self, pending: "_Pending") -> list[tuple[dict, dict, np.ndarray]]:
+        """The host copy of a step's results, one ``(full, outer, lam_ok)`` per device;
+        a step whose main path failed somewhere is computed again with the guard."""
+        host = jax.tree.map(np.asarray, pending.result)
+        if bool(np.any(host[3])):
+            guarded = self._dispatch(pending.firsts, pending.placed, guarded=True)
+            host = jax.tree.map(np.asarray, guarded)
+        host = host[:3]
         if self.n == 1:
             return [host]
         return [jax.tree.map(lambda a, i=i: a[i], host) for i in range(self.n)]
+
+
+class _Pending(NamedTuple):
+    """A dispatched step: its chunks' first tiles, their placed axes and the result
+    (still being computed), kept so that :meth:`_Kernel.fetch` can run it again."""
+
+    firsts: list[int]
+    placed: Any
+    result: Any
 
 
 @functools.lru_cache(maxsize=32)
