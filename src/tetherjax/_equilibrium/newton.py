@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from .._model.parameters import ModelParams, pointwise
 from .._numerics.linear_solve import solve
@@ -80,6 +79,8 @@ def _scale(x0: jax.Array) -> jax.Array:
 
 
 def _newton(model: Model, p: ModelParams, x0: jax.Array) -> tuple[jax.Array, jax.Array]:
+    import optimistix as optx  # here, not at import: it is 0.36 s of `import tetherjax`
+
     scale = jax.lax.stop_gradient(_scale(x0))
     # Residual rows scaled by the size of their linear terms at the guess, so that
     # the residual test of Cauchy's termination is in the units of the scaled state.
