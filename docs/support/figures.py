@@ -25,6 +25,7 @@ under a temporary name, then renamed).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import html
 import importlib.metadata
@@ -105,7 +106,6 @@ class _Run:
     done: threading.Event = dataclasses.field(default_factory=threading.Event)
 
 
-_ROOT: Path | None = None
 _RUNS: dict[str, _Run] = {}
 _WORKER: threading.Thread | None = None
 
@@ -117,11 +117,11 @@ def _package() -> Path:
     return Path(next(iter(spec.submodule_search_locations)))
 
 
-def _key(job: Job, root: Path) -> str:
+@functools.cache
+def _code_digest() -> bytes:
+    """SHA-256 of every file of the installed package and of the libraries' versions:
+    what every job's figures depend on beside its own command and inputs."""
     h = hashlib.sha256()
-    h.update(json.dumps(job.argv).encode())
-    for name in job.inputs:
-        h.update(name.encode() + b"\0" + (root / name).read_bytes())
     pkg = _package()
     for f in sorted(p for p in pkg.rglob("*") if p.is_file() and "__pycache__" not in p.parts):
         h.update(str(f.relative_to(pkg)).encode() + b"\0" + f.read_bytes())
@@ -130,6 +130,14 @@ def _key(job: Job, root: Path) -> str:
             h.update(f"{lib}=={importlib.metadata.version(lib)}".encode())
         except importlib.metadata.PackageNotFoundError:
             h.update(f"{lib} absent".encode())
+    return h.digest()
+
+
+def _key(job: Job, root: Path) -> str:
+    h = hashlib.sha256(_code_digest())
+    h.update(json.dumps(job.argv).encode())
+    for name in job.inputs:
+        h.update(name.encode() + b"\0" + (root / name).read_bytes())
     return h.hexdigest()[:20]
 
 
@@ -185,17 +193,17 @@ def _work(root: Path) -> None:
 
 def start(root: str | os.PathLike) -> None:
     """Start making every job's figures in the background (reusing cached ones)."""
-    global _ROOT, _WORKER
+    global _WORKER
     if _WORKER is not None:
         return
-    _ROOT = Path(root).resolve()
-    cache = _cache_root(_ROOT)
+    root = Path(root).resolve()
+    cache = _cache_root(root)
     cache.mkdir(parents=True, exist_ok=True)
     for stale in cache.glob(".*"):  # the temporary folder of a build that was killed
         shutil.rmtree(stale, ignore_errors=True)
     fresh = os.environ.get("TETHERJAX_DOCS_CACHE", "").lower() in ("off", "0", "no")
     for job in JOBS.values():
-        folder = cache / f"{job.name}-{_key(job, _ROOT)}"
+        folder = cache / f"{job.name}-{_key(job, root)}"
         run = _Run(job, folder)
         if folder.is_dir() and not fresh:
             meta = json.loads((folder / "job.json").read_text())
@@ -203,13 +211,17 @@ def start(root: str | os.PathLike) -> None:
         elif folder.is_dir():
             shutil.rmtree(folder)
         _RUNS[job.name] = run
-    _WORKER = threading.Thread(target=_work, args=(_ROOT,), daemon=True, name="docs-figures")
+    _WORKER = threading.Thread(target=_work, args=(root,), daemon=True, name="docs-figures")
     _WORKER.start()
 
 
-def _finished(name: str) -> _Run:
+def _check_name(name: str) -> None:
     if name not in JOBS:
         raise KeyError(f"no figure job {name!r}; the jobs are {sorted(JOBS)}")
+
+
+def _finished(name: str) -> _Run:
+    _check_name(name)
     if _WORKER is None:  # a page executed outside the hooks (a test, a reader)
         start(Path(__file__).resolve().parents[2])
     run = _RUNS[name]
@@ -228,8 +240,7 @@ def output(name: str) -> str:
     Print it from a block with ``result="text"``; :func:`fill` puts the text in once the
     job is done, so that a page never waits for a job while later pages could render.
     """
-    if name not in JOBS:
-        raise KeyError(f"no figure job {name!r}; the jobs are {sorted(JOBS)}")
+    _check_name(name)
     return f"@@tetherjax-output:{name}@@"
 
 
@@ -238,8 +249,7 @@ def figure(name: str, png: str, *, alt: str | None = None, width: str = "100%") 
 
     Print it from a block with ``html="1"``.
     """
-    if name not in JOBS:
-        raise KeyError(f"no figure job {name!r}; the jobs are {sorted(JOBS)}")
+    _check_name(name)
     return f"<div>@@tetherjax-figure:{name}:{png}:{alt or png}:{width}@@</div>"
 
 

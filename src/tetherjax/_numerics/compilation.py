@@ -199,10 +199,7 @@ def _shard_by_shard(fn: Callable[..., Any]) -> Callable[..., Any]:
         if layout is None:
             return None
         avals = tuple(jax.ShapeDtypeStruct(np.shape(x), jnp.result_type(x)) for x in leaves)
-        try:
-            run = compiled(treedef, avals, *layout)
-        except TypeError:  # an unhashable leaf description: the ordinary program
-            return None
+        run = compiled(treedef, avals, *layout)
         return None if run is None else run(leaves)
 
     return call

@@ -116,6 +116,10 @@ def _axis_label(ds: "xr.Dataset", dim: str) -> str:
     return f"{name} ({units})" if units and units != "1" else str(name)
 
 
+UNITS_IN_LABELS = {"growth_rate": "1/s", "frequency": "rad/s"}
+"""The units QUANTITY_LABELS spell out, which a dataset's own units attribute replaces."""
+
+
 def _quantity_label(ds: "xr.Dataset", quantity: str) -> str:
     """The colour bar's label: the Note's wording, with the units the dataset declares
     (a model's growth rate is per its own time unit, "1/time", not 1/s)."""
@@ -124,9 +128,6 @@ def _quantity_label(ds: "xr.Dataset", quantity: str) -> str:
     if units and quantity in UNITS_IN_LABELS and units != UNITS_IN_LABELS[quantity]:
         label = label.replace(f"({UNITS_IN_LABELS[quantity]})", f"({units})")
     return label
-
-
-UNITS_IN_LABELS = {"growth_rate": "1/s", "frequency": "rad/s"}
 
 
 def _symbol(ds: "xr.Dataset", dim: str) -> str:
@@ -409,27 +410,24 @@ def _boundaries(ax, view: "xr.Dataset", x: str, y: str) -> set[str]:
     xs, ys = view[x].values, view[y].values
     lam = _plane_lambda(view)
 
-    def level_contour(var: str, gid: str, **style) -> None:
-        field = view[var].broadcast_like(view.valid).transpose(y, x).values
+    def level_contour(var: str, level: float, gid: str, only_valid: bool = False, **style) -> None:
+        field = view[var].broadcast_like(view.valid).transpose(y, x).values.astype(np.float64)
+        if only_valid:
+            field[~view.valid.transpose(y, x).values] = np.nan
         finite = field[np.isfinite(field)]
-        if finite.size and finite.min() < lam < finite.max():
-            ax.contour(xs, ys, field, levels=[lam], **style).set_gid(gid)
+        if finite.size and finite.min() < level < finite.max():
+            ax.contour(xs, ys, field, levels=[level], **style).set_gid(gid)
             drawn.add(gid)
 
     # The exact boundary is where the plane's λ equals λ*: contouring the smooth λ*
     # field draws it without the staircase of a contour of the 0/1 classification.
     if "lambda_crit" in view and lam is not None:
-        level_contour("lambda_crit", "stable_contour", colors=EXACT_COLOR, linewidths=2)
-    elif "growth_rate" in view and view.growth_rate.dims and set(view.growth_rate.dims) <= {x, y}:
+        level_contour("lambda_crit", lam, "stable_contour", colors=EXACT_COLOR, linewidths=2)
+    elif "growth_rate" in view:
         # Without λ* (a model's sweep, or a plane at one λ without it): the zero level
         # of the growth rate max Re s, which is continuous across the boundary, drawn
         # between grid points, instead of the staircase of the 0/1 classification.
-        rate = view.growth_rate.broadcast_like(view.valid).transpose(y, x).values.astype(np.float64)
-        rate[~view.valid.transpose(y, x).values] = np.nan
-        finite = rate[np.isfinite(rate)]
-        if finite.size and finite.min() < 0.0 < finite.max():
-            ax.contour(xs, ys, rate, levels=[0.0], colors=EXACT_COLOR, linewidths=2).set_gid("growth_contour")
-            drawn.add("growth_contour")
+        level_contour("growth_rate", 0.0, "growth_contour", only_valid=True, colors=EXACT_COLOR, linewidths=2)
     elif "stable" in view:
         stable = view.stable.transpose(y, x).values.astype(np.float64)
         stable[~view.valid.transpose(y, x).values] = np.nan
@@ -439,7 +437,7 @@ def _boundaries(ax, view: "xr.Dataset", x: str, y: str) -> set[str]:
             drawn.add("stable_contour")
     if "lambda_crit_approx" in view and lam is not None:
         level_contour(
-            "lambda_crit_approx", "approx_contour", colors=APPROX_COLOR, linewidths=1.8, linestyles="--"
+            "lambda_crit_approx", lam, "approx_contour", colors=APPROX_COLOR, linewidths=1.8, linestyles="--"
         )
     return drawn
 
