@@ -71,3 +71,18 @@ def test_model_sweep_file_errors(tmp_path):
     bad.write_text('name = "bad"\nmodel = "tetherjax.models:reel"\n[axes.k_q]\nstart = 0\nstop = 1\nnum = 3\n')
     with pytest.raises(tj.SweepFileError, match="axes.k_q: 'k_q' is not a parameter of model 'reel'"):
         tj.run_sweep_file(bad, tmp_path)
+
+
+def test_out_of_range_messages_print_units_but_never_1():
+    # One message builder for a model's ranges: a dimensionless parameter has no unit
+    # after its numbers, a dimensional one has its unit after each.
+    import jax.numpy as jnp
+
+    model = tj.Model(name="osc", vector_field=lambda t, x, p: -p["zeta"] * x, parameters={"zeta": 0.05},
+                     equilibrium=lambda p: jnp.zeros(1) * p["zeta"], ranges={"zeta": (0.0, float("inf"))})
+    with pytest.raises(tj.ParameterError) as err:
+        model.params(zeta=-0.1)
+    assert str(err.value) == "zeta = -0.1 is outside the allowed range [0, inf) (model 'osc')"
+    with pytest.raises(tj.ParameterError) as err:
+        tj.models.reel.params(tau=-1.0)
+    assert str(err.value) == "tau = -1.0 s is outside the allowed range (0, inf) s (model 'reel')"

@@ -52,3 +52,8 @@ PAPER: dict[str, float] = {
     "l0": 1e5,
 }
 """The Note's numeric example (115 km, 500 kg, S = 10 m², C_D = 2.2, 1.2-mm tether)."""
+
+
+def with_unit(value: str, unit: str) -> str:
+    """``"12.3 N"``; a dimensionless value (unit "1" or none) without a unit."""
+    return value if unit in ("", "1") else f"{value} {unit}"

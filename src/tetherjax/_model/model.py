@@ -32,6 +32,7 @@ from .parameters import (  # noqa: F401  (re-exported)
     _inside,
     _is_python_number,
     _range_text,
+    out_of_range,
     pointwise,
 )
 
@@ -174,11 +175,7 @@ class Model:
         for name in self.names:
             value = float(values[name])
             if not bool(_inside(value, self.ranges[name], np)):
-                unit = self.units[name]
-                raise ParameterError(
-                    f"{name} = {value!r} {unit} is outside the allowed range "
-                    f"{_range_text(self.ranges[name])} {unit} (model {self.name!r})"
-                )
+                raise ParameterError(out_of_range(name, value, self.units[name], self.ranges[name], self.name))
         if self.check is not None:
             self.check({n: float(values[n]) for n in self.names})
 

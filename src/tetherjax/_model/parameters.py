@@ -31,6 +31,15 @@ def _range_text(rng: Range) -> str:
     return f"{'[' if low_inclusive else '('}{lo:g}, {hi:g}{']' if math.isfinite(hi) else ')'}"
 
 
+def out_of_range(name: str, value: float, unit: str, rng: Range, model: str) -> str:
+    """The message for a model parameter's value outside its declared range, each
+    number with its unit (none where dimensionless)."""
+    from .fields import with_unit
+
+    return (f"{with_unit(f'{name} = {value!r}', unit)} is outside the allowed range "
+            f"{with_unit(_range_text(rng), unit)} (model {model!r})")
+
+
 def _inside(value, rng: Range, xp=np):
     """Elementwise: finite and inside the range (low end open where declared)."""
     lo, hi = rng[0], rng[1]

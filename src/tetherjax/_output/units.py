@@ -3,6 +3,8 @@ one (no "1" printed as a unit)."""
 
 from __future__ import annotations
 
+from .._model.fields import with_unit as with_unit  # the one definition, below every stage
+
 ATMOSPHERE_UNITS: dict[str, str] = {
     "preset": "", "f107": "sfu", "f107a": "sfu", "ap": "", "lat": "deg", "lon": "deg",
     "rho0": "kg/m³", "scale_height": "m", "h0": "m",
@@ -23,9 +25,6 @@ def unit_of(name: str) -> str:
     return ATMOSPHERE_UNITS.get(name, "")
 
 
-def with_unit(value: str, unit: str) -> str:
-    """``"12.3 N"``; a dimensionless value (unit "1" or none) without a unit."""
-    return value if unit in ("", "1") else f"{value} {unit}"
 
 
 def unit_ratio(num: str, den: str) -> str:

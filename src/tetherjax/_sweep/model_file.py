@@ -107,13 +107,15 @@ class _ModelChecker(_Checker):
                                   f"parameters are {', '.join(self.model.names)}")  # fmt: skip
 
     def check_range(self, name: str, values, key: str) -> None:
+        from .._model.fields import with_unit
         from .._model.model import _inside, _range_text
 
         rng = self.model.ranges[name]
         for v in values:
             if not bool(_inside(float(v), rng)):
                 unit = self.model.units[name]
-                raise self.error(key, f"{float(v)!r} {unit} is outside the allowed range {_range_text(rng)} {unit}")
+                raise self.error(key, f"{with_unit(repr(float(v)), unit)} is outside the allowed range "
+                                      f"{with_unit(_range_text(rng), unit)}")
 
 
 def parse_model_sweep(path: Path, data: dict[str, Any], text: str = "", allow_import: bool = False):

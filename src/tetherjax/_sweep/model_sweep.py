@@ -65,14 +65,11 @@ def _check(model: Model, axes, fixed, quantities):
     for n in values:
         single = dict(model.defaults)
         single[n] = probe[n]
-        from .._model.parameters import _inside, _range_text  # noqa: PLC0415
+        from .._model.parameters import _inside, out_of_range  # noqa: PLC0415
         from .._model.params import ParameterError  # noqa: PLC0415
 
         if not bool(_inside(probe[n], model.ranges[n], np)):
-            raise ParameterError(
-                f"fixed {n} = {probe[n]!r} {model.units[n]} is outside the allowed range "
-                f"{_range_text(model.ranges[n])} {model.units[n]} (model {model.name!r})"
-            )
+            raise ParameterError("fixed " + out_of_range(n, probe[n], model.units[n], model.ranges[n], model.name))
     if quantities is None:
         wanted = frozenset(MODEL_QUANTITIES)
     else:
