@@ -20,6 +20,17 @@ and peak memory of a 10⁹-point sweep into a Zarr store.
    from /proc at the end, and the store's size on disk is reported.  The bound to
    meet is 2 GiB (the results alone are 1.9 GiB of booleans uncompressed).
 
+3. A Dask cluster (issue 24): the same store sweep in this process and on a
+   ``LocalCluster`` of 1 and 2 worker processes (each pinned to its share of the
+   cores, as ``client="local:N"`` does), each timed on a fresh store after a warm-up
+   run (the workers keep their compiled kernel), with a check that every store is
+   byte-identical to the in-process one; and the overhead per task, from a sweep of
+   many tiny blocks.  On one machine the workers share its cores with each other
+   (and XLA already spreads one process's work over them), so this measures the
+   cost of the cluster path, not a speed-up; that needs more machines.
+
+    python benchmarks/scaleout.py --dask-only     # section 3 alone
+
 Results are printed and written to benchmarks/results/scaleout.csv.
 """
 
@@ -93,12 +104,66 @@ def run_child(args: list[str], devices: int = 1) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+# --------------------------------------------------------------------------- Dask
+
+
+def _store_bytes(path: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(path)): f.read_bytes() for f in sorted(path.rglob("*")) if f.is_file()}
+
+
+def dask_section(tmp: Path, quick: bool, rows: list[dict]) -> None:
+    from distributed import Client, LocalCluster
+
+    import tetherjax as tj
+    from tetherjax._cluster.client import TASK_THREADS, _worker_plugin
+
+    cases = [
+        ("all quantities", (96, 96, 48) if quick else (160, 160, 160), None, None),
+        ("tiny blocks (overhead)", (32, 16, 8), ["stable"], 16),
+    ]
+
+    def timed(shape, quantities, chunk, client, tag):
+        ax = axes(*shape)
+        kw = dict(quantities=quantities, quiet=True, chunk_size=chunk, client=client)
+        tj.sweep(ax, store=tmp / f"warm-{tag}.zarr", **kw)  # compiles (each worker too)
+        path = tmp / f"timed-{tag}.zarr"
+        start = time.perf_counter()
+        tj.sweep(ax, store=path, **kw)
+        return time.perf_counter() - start, path
+
+    print("\nstore sweeps on a Dask LocalCluster (warm: each timed on a fresh store)")
+    for name, shape, quantities, chunk in cases:
+        points = int(np.prod(shape))
+        base_s, base_path = timed(shape, quantities, chunk, None, f"{name[:4]}-here")
+        reference = _store_bytes(base_path)
+        blocks = tj.store_status(base_path).n_blocks
+        results = [("in process", base_s, True)]
+        for workers in (1, 2):
+            with LocalCluster(n_workers=workers, threads_per_worker=TASK_THREADS, processes=True,
+                              dashboard_address=None) as lc, Client(lc) as client:
+                client.register_plugin(_worker_plugin(workers), name="pin")
+                seconds, path = timed(shape, quantities, chunk, client, f"{name[:4]}-{workers}")
+            results.append((f"{workers} worker(s)", seconds, _store_bytes(path) == reference))
+        for label, seconds, identical in results:
+            per_task = (seconds - base_s) / blocks * 1e3
+            print(f"  {name:22s} {points:>10,d} pts {blocks:>4d} blocks  {label:12s} "
+                  f"{seconds:7.3f} s  {points / seconds:9.3g} pts/s  "
+                  f"{'' if label == 'in process' else f'{per_task:+7.2f} ms/task over in-process  '}"
+                  f"identical: {identical}  load {os.getloadavg()[0]:.2f}", flush=True)
+            rows.append({"case": f"dask {name}, {label}", "points": points,
+                         "seconds": round(seconds, 4), "points_per_s": f"{points / seconds:.4g}",
+                         "peak_rss_mib": "",
+                         "note": f"{blocks} blocks; identical {identical}"
+                                 + ("" if label == "in process" else f"; {per_task:+.2f} ms/task")})
+
+
 # --------------------------------------------------------------------------- main
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--dask-only", action="store_true", help="section 3 (Dask) alone")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -122,7 +187,11 @@ def main() -> None:
     ]
     tmp = Path(tempfile.mkdtemp(prefix="tetherjax-scaleout-"))
     try:
-        print("\nthroughput against forced CPU devices (each a fresh subprocess)")
+        dask_section(tmp, args.quick, rows)
+        if args.dask_only:
+            cases = []
+        else:
+            print("\nthroughput against forced CPU devices (each a fresh subprocess)")
         for name, shape, quantities, repeats in cases:
             points = int(np.prod(shape))
             reference = None
@@ -141,6 +210,8 @@ def main() -> None:
                 rows.append({"case": f"{name}, {devices} device(s)", "points": points,
                              "seconds": round(r["min_s"], 4), "points_per_s": f"{rate:.4g}",
                              "peak_rss_mib": "", "note": f"median {r['median_s']:.4f} s; identical {identical}"})
+        if args.dask_only:
+            return _write_rows(rows, "scaleout-dask.csv")
         shape = (1000, 400, 250) if args.quick else (1000, 1000, 1000)
         store = tmp / "big.zarr"
         points = int(np.prod(shape))
@@ -158,15 +229,19 @@ def main() -> None:
                      "note": f"{r['blocks']} blocks {r['block_shape']}; store {disk:.0f} MiB on disk"})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    _write_rows(rows, "scaleout.csv")
+
+
+def _write_rows(rows: list[dict], name: str) -> None:
     results = HERE / "results"
     results.mkdir(exist_ok=True)
     note = f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
-    with open(results / "scaleout.csv", "w", newline="") as f:
+    with open(results / name, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=["case", "points", "seconds", "points_per_s", "peak_rss_mib", "note", "machine"])
         writer.writeheader()
         for row in rows:
             writer.writerow(row | {"machine": note})
-    print(f"\nwrote {results / 'scaleout.csv'}")
+    print(f"\nwrote {results / name}")
 
 
 if __name__ == "__main__":

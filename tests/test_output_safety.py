@@ -189,6 +189,15 @@ def test_a_final_name_that_is_a_link_is_replaced_itself(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["small.nc", "small.png"]
 
 
+def test_a_store_path_that_is_a_dangling_link_is_refused_with_one_line(tmp_path, capsys):
+    os.symlink(tmp_path / "missing" / "x.zarr", tmp_path / "s.zarr")
+    toml = write(tmp_path, SMALL)
+    assert main(["sweep", str(toml), "--store", str(tmp_path / "s.zarr"), "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "symbolic link to a missing" in err[0]
+    assert not (tmp_path / "missing").exists()
+
+
 def test_markers_never_write_through_a_planted_link(tmp_path, monkeypatch):
     victim = tmp_path / "victim"
     victim.write_text("precious")

@@ -288,6 +288,17 @@ def _sweep(subparsers) -> None:
         help="use the first N local JAX devices (default: all, e.g. every GPU)",
     )
     parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS|local:N",
+        default=None,
+        help=(
+            "with --store: compute the store's blocks on a Dask cluster, one task per block "
+            "(a scheduler's address tcp://HOST:PORT, or local:N for N worker processes "
+            "on this machine); lost workers' blocks are redone; needs "
+            "pip install 'tetherjax[cluster]'"
+        ),
+    )
+    parser.add_argument(
         "--distributed",
         action="store_true",
         help=(
@@ -413,6 +424,11 @@ def _criticality(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
     add_param_args(parser, skip=("lam",))
+    parser.add_argument("--scheduler", metavar="ADDRESS|local:N", default=None,
+                        help="compute the map on a Dask cluster, one task per block of rows "
+                        "(a scheduler's address tcp://HOST:PORT, or local:N worker processes "
+                        "on this machine); the same values, bit for bit; needs "
+                        "pip install 'tetherjax[cluster]'")
     parser.set_defaults(func="tetherjax._cli.criticality:run")
 
 
@@ -553,6 +569,11 @@ def _risk(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-plots", action="store_true", help="write no PNGs")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress on the terminal (the summary is still printed)")
+    parser.add_argument("--scheduler", metavar="ADDRESS|local:N", default=None,
+                        help="classify the samples on a Dask cluster, one task per 2^20 "
+                        "samples (a scheduler's address tcp://HOST:PORT, or local:N worker "
+                        "processes on this machine); the same probability, bit for bit; needs "
+                        "pip install 'tetherjax[cluster]'")
     parser.set_defaults(func="tetherjax._cli.risk:run")
 
 

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress("criticality", quiet=args.quiet or args.json)
     with progress.stage(f"l1 on λ* at {xv.size * yv.size:,} points and the Bautin points "
                         "(compiling first)"):
-        m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv)
+        m = criticality_map(p, "rho_cds_m", xv, "ea_m", yv, client=args.scheduler)
     ds = criticality_dataset(m, "rho_cds_m", "ea_m", fixed)
     with progress.stage(f"writing {out / 'criticality.nc'} and the map"):
         write_netcdf_atomically(ds, out / "criticality.nc")

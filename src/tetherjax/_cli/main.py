@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None, parsed: argparse.Namespace | None = None
 
 def _run(args: argparse.Namespace) -> int:
     from .._model.params import ParameterError
+    from .._cluster.client import ClusterError, DaskMissing
 
     try:
         func = resolve(args.func) if isinstance(args.func, str) else args.func
@@ -93,7 +94,8 @@ def _run(args: argparse.Namespace) -> int:
     except BrokenPipeError:  # output piped into `head` and closed: not an error
         sys.stderr.close()
         return 0
-    except (CLIError, ParameterError, ValueError, FileNotFoundError, OSError) as exc:
+    except (CLIError, ParameterError, ValueError, FileNotFoundError, OSError, ClusterError,
+            DaskMissing) as exc:
         print(f"tetherjax {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return int(result or 0)

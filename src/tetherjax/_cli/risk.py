@@ -19,6 +19,6 @@ def run(args: argparse.Namespace) -> int:
     if args.samples is not None and args.samples < 1:
         raise ValueError(f"--samples = {args.samples} must be a positive integer")
     result = run_risk_file(args.file, args.output, samples=args.samples,
-                           plots=not args.no_plots, quiet=args.quiet)
+                           plots=not args.no_plots, quiet=args.quiet, client=args.scheduler)
     print(summary(result))
     return 0

@@ -17,6 +17,18 @@ def run(args: argparse.Namespace) -> int:
     if args.file is None:
         raise SweepFileError("the sweep file FILE.toml is missing (or use --schema)")
 
+    if args.scheduler is not None:
+        if args.store is None:
+            raise SweepFileError("--scheduler needs --store PATH.zarr on a file system every "
+                                 "Dask worker shares: each block task writes its results there")
+        if args.distributed:
+            raise SweepFileError("--scheduler (Dask) and --distributed (jax.distributed) "
+                                 "exclude each other: give one")
+        if args.dry_run:
+            raise SweepFileError("--dry-run sizes a sweep on this machine; drop --scheduler")
+        from .._cluster.client import check_client
+
+        check_client(args.scheduler)
     if args.distributed:
         import os
 
@@ -52,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         store=args.store,
         devices=args.devices,
         allow_import=args.allow_import,
+        client=args.scheduler,
     )
     if not args.quiet:
         print(summary(result))

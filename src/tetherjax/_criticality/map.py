@@ -100,16 +100,65 @@ def bautin_solve(p: Params, name: str, lo, hi):
     return np.asarray(roots)[:n], np.asarray(resid)[:n]
 
 
-def criticality_map(p: Params, x: str, x_values, y: str, y_values) -> CriticalityMap:
+MAP_BLOCK_POINTS = 1 << 14
+"""Grid points per row block of a map (rows × the whole x axis, at least one row)."""
+
+
+def _rows(p: Params, x: str, xv: np.ndarray, y: str, rows: np.ndarray) -> Criticality:
+    """:func:`on_lambda_boundary` on the rows ``rows`` of y (× all of x), on the host."""
+    q = p.broadcast().replace(**{x: jnp.asarray(xv)[None, :], y: jnp.asarray(rows)[:, None]})
+    return jax.device_get(on_lambda_boundary(q))
+
+
+def _row_blocks(yv: np.ndarray, nx: int) -> list[np.ndarray]:
+    """The y axis cut into blocks of the same number of rows (the last padded with its
+    last value): every block is one program of one shape, so a point's result does not
+    depend on where the block is computed."""
+    r = max(1, min(yv.size, MAP_BLOCK_POINTS // max(nx, 1)))
+    out = []
+    for start in range(0, yv.size, r):
+        rows = yv[start : start + r]
+        out.append(np.concatenate([rows, np.repeat(rows[-1:], r - rows.size)]))
+    return out
+
+
+def _map_values(p: Params, x: str, xv: np.ndarray, y: str, yv: np.ndarray, client) -> Criticality:
+    """:func:`on_lambda_boundary` over the grid, a row block at a time (bounded
+    memory), in this process or as one task per block on a Dask ``client``."""
+    blocks = _row_blocks(yv, xv.size)
+    if client is None:
+        parts = [_rows(p, x, xv, y, rows) for rows in blocks]
+    else:
+        from .._cluster.client import session
+
+        with session(client) as connected:
+            futures = [connected.submit(_rows, p, x, xv, y, rows, pure=False) for rows in blocks]
+            try:
+                parts = [f.result() for f in futures]
+            except BaseException:
+                connected.cancel(futures)
+                raise
+    joined = jax.tree.map(lambda *a: np.concatenate([np.asarray(b) for b in a], axis=0), *parts)
+    return jax.tree.map(lambda a: a[: yv.size], joined)
+
+
+def criticality_map(p: Params, x: str, x_values, y: str, y_values, *, client=None) -> CriticalityMap:
     """l1 along λ* over the grid of fields ``x`` (columns) and ``y`` (rows), other
-    fields from ``p``, and the Bautin points between grid rows of each column."""
+    fields from ``p``, and the Bautin points between grid rows of each column.
+
+    ``client``: a Dask cluster (a ``dask.distributed.Client``, a scheduler address or
+    ``"local:N"``) to compute the grid on, one task per block of rows; the same bits as
+    in one process.  The Bautin points are solved here."""
     for name in (x, y):
         if name not in FIELDS or name == "lam":
             raise ValueError(f"criticality_map axes are fields other than lam, got {name!r}")
+    if client is not None:
+        from .._cluster.client import check_client
+
+        check_client(client)
     xv = np.asarray(x_values, dtype=np.float64)
     yv = np.asarray(y_values, dtype=np.float64)
-    q = p.broadcast().replace(**{x: jnp.asarray(xv)[None, :], y: jnp.asarray(yv)[:, None]})
-    c = jax.device_get(on_lambda_boundary(q))
+    c = _map_values(p, x, xv, y, yv, client)
     l1 = np.asarray(c.l1)
     bx, by, res = [], [], []
     # Sign changes between grid rows are solved in y at the column's x, those between

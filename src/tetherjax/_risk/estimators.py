@@ -150,8 +150,12 @@ def _block_stats(problem: Problem, key, shift, j, mask):
     return _stats_from_verdict(v, w, mask)
 
 
-def _estimate_traced(problem, key, shift, n, k):
-    return accumulate(lambda j, m: _block_stats(problem, key, shift, j, m), n, k)
+def _estimate_traced(problem, key, shift, n, first, k):
+    """The sums over one segment: the blocks from ``first`` (traced) to the segment's
+    end, of the stream of ``n`` samples (see :func:`segments`)."""
+    first = jnp.asarray(first, jnp.int64)
+    end = jnp.minimum(jnp.asarray(n, jnp.int64), (first + SEGMENT_BLOCKS) * BLOCK)
+    return accumulate(lambda j, m: _block_stats(problem, key, shift, j, m), end, k, first)
 
 
 _estimate_jit = jax.jit(_estimate_traced, static_argnames=("k",))
@@ -171,19 +175,21 @@ def _host_stats(p, w, masks):
     return jax.vmap(_stats_from_verdict)(v, w, masks), v.log_margin.reshape(-1)
 
 
-def _estimate_host(problem, key, shift, n, chunk_size, keep=0):
-    """Host atmospheres (NRLMSIS): the same blocks and per-block sums, the operating
-    point solved on the host for a chunk of blocks at a time, summed in block order.
-    Also returns ln(λ*/λ) of the first ``keep`` samples."""
+def _estimate_host(problem, key, shift, n, first, chunk_size, keep=0):
+    """Host atmospheres (NRLMSIS): the same blocks and per-block sums over the segment
+    from block ``first``, the operating point solved on the host for a chunk of blocks
+    at a time, summed in block order.  Also returns ln(λ*/λ) of the segment's first
+    ``keep`` samples."""
     from .._physics.operating_point import operating_point
 
-    nb = n_blocks(n)
+    end = min(n, (first + SEGMENT_BLOCKS) * BLOCK)
+    nb = n_blocks(end) - first
     k = max(1, min(chunk_size // BLOCK, nb))
     total = None
     kept = []
     for c in range(-(-nb // k)):
-        js = jnp.arange(c * k, c * k + k, dtype=jnp.int64)
-        x, w, masks = _host_draw(problem, key, shift, js, n)
+        js = jnp.arange(first + c * k, first + c * k + k, dtype=jnp.int64)
+        x, w, masks = _host_draw(problem, key, shift, js, end)
         system, atmosphere = problem.physical_inputs({a: np.asarray(b) for a, b in x.items()})
         p = operating_point(system, atmosphere).params
         stats, log_margin = jax.device_get(_host_stats(p, w, masks))
@@ -196,15 +202,76 @@ def _estimate_host(problem, key, shift, n, chunk_size, keep=0):
     return total
 
 
-def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHUNK,
-             keep: int = 0):
-    """The weighted sums of every block (see the module docstring), as numpy; on the
-    host path also ``log_margin`` of the first ``keep`` samples."""
+SEGMENT_BLOCKS = 256
+"""Blocks per segment (2^20 samples): the unit of the estimators' reduction.  A
+segment's sums run in block order from zero, and the segments' sums are added in
+order; so one process and a Dask cluster (one task per segment,
+:func:`segment_sums`) give the same bits, whatever the chunk size."""
+
+
+def segments(n: int) -> list[int]:
+    """The first block of every segment of a stream of ``n`` samples."""
+    return list(range(0, n_blocks(n), SEGMENT_BLOCKS))
+
+
+def segment_sums(problem: Problem, key, shift, n: int, first: int, chunk_size: int,
+                 keep: int = 0):
+    """The weighted sums of one segment (as numpy; on the host path also
+    ``log_margin`` of its first ``keep`` samples)."""
     shift = jnp.asarray(shift, jnp.float64)
     if problem.traceable:
-        k = blocks_per_chunk(chunk_size, n)
-        return jax.device_get(_estimate_jit(problem, key, shift, jnp.int64(n), k=k))
-    return _estimate_host(problem, key, shift, n, chunk_size, keep)
+        k = blocks_per_chunk(chunk_size, min(n, SEGMENT_BLOCKS * BLOCK))
+        return jax.device_get(_estimate_jit(problem, key, shift, jnp.int64(n), jnp.int64(first), k=k))
+    return _estimate_host(problem, key, shift, n, first, chunk_size, keep)
+
+
+def _add(total, sums):
+    if total is None:
+        return dict(sums)
+    return {a: total[a] + sums[a] for a in total}
+
+
+def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHUNK,
+             keep: int = 0, client: Any = None):
+    """The weighted sums of every block (see the module docstring), as numpy; on the
+    host path also ``log_margin`` of the first ``keep`` samples.  With a Dask
+    ``client``, one task per segment (:func:`segment_sums`) on its workers."""
+    firsts = segments(n)
+    if client is not None:
+        parts = _segments_on_cluster(client, problem, key, shift, n, firsts, chunk_size, keep)
+    else:
+        parts = (segment_sums(problem, key, shift, n, f, chunk_size, keep if f == 0 else 0)
+                 for f in firsts)
+    total, kept = None, None
+    for part in parts:
+        part = dict(part)
+        margins = part.pop("log_margin", None)
+        kept = margins if kept is None else kept
+        total = _add(total, part)
+    if kept is not None:
+        total["log_margin"] = kept
+    return total
+
+
+def _segments_on_cluster(client, problem, key, shift, n, firsts, chunk_size, keep):
+    """The segments' sums computed by a Dask cluster's workers, in segment order."""
+    from .._cluster.client import session
+
+    with session(client) as connected:
+        [shared] = connected.scatter([(problem, key, np.asarray(shift))], broadcast=True, hash=False)
+        futures = [connected.submit(_segment_task, shared, n, f, chunk_size,
+                                    keep if f == 0 else 0, pure=False) for f in firsts]
+        try:
+            return [f.result() for f in futures]
+        except BaseException:
+            connected.cancel(futures)
+            raise
+
+
+def _segment_task(shared, n, first, chunk_size, keep):
+    """A worker's task: one segment's sums."""
+    problem, key, shift = shared
+    return segment_sums(problem, key, shift, n, first, chunk_size, keep)
 
 
 def _margins_traced(problem, key, nb):
@@ -223,7 +290,7 @@ def margin_samples(problem: Problem, key, keep: int) -> np.ndarray:
     if keep <= 0:
         return np.zeros(0)
     if not problem.traceable:
-        return np.exp(_estimate_host(problem, key, np.zeros(problem.inputs.dim), keep,
+        return np.exp(_estimate_host(problem, key, np.zeros(problem.inputs.dim), keep, 0,
                                      DEFAULT_CHUNK, keep)["log_margin"])
     log_m = np.asarray(_margins_jit(problem, key, nb=n_blocks(keep)))
     return np.exp(log_m[:keep])
@@ -319,7 +386,7 @@ def check_run_options(samples: Any, confidence: float, chunk_size: int, method: 
 
 def run(problem: Problem, *, samples: int, key, method: str = "mc",
         confidence: float = 0.95, chunk_size: int = DEFAULT_CHUNK, keep: int = 100_000,
-        shift: Any = None, interval: str = "wilson") -> Risk:
+        shift: Any = None, interval: str = "wilson", client: Any = None) -> Risk:
     """:func:`risk` on an assembled :class:`Problem`."""
     n = check_run_options(samples, confidence, chunk_size, method)
     interval = check_interval(interval, method)
@@ -337,7 +404,7 @@ def run(problem: Problem, *, samples: int, key, method: str = "mc",
     else:
         shift = np.zeros(dim)
     keep = min(int(keep), n)
-    sums = estimate(problem, key, shift, n, chunk_size, keep)
+    sums = estimate(problem, key, shift, n, chunk_size, keep, client)
     p, bounds, interval_method, se, ess = summarise(sums, n, confidence, method, interval)
     if "log_margin" in sums:  # host path: kept from the same pass (shift 0: MC only)
         margin = np.exp(sums.pop("log_margin"))
@@ -359,7 +426,8 @@ def risk(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | None = Non
          samples: int = 10**6, key: Any = None, method: str = "mc",
          correlation: Any = None, confidence: float = 0.95,
          chunk_size: int = DEFAULT_CHUNK, keep: int = 100_000, system: Any = None,
-         atmosphere: Any = None, shift: Any = None, interval: str = "wilson") -> Risk:
+         atmosphere: Any = None, shift: Any = None, interval: str = "wilson",
+         client: Any = None) -> Risk:
     """Probability that the in-plane swinging is unstable when inputs are uncertain.
 
     Every sample is classified by the exact Routh–Hurwitz test of the linearised
@@ -399,6 +467,11 @@ def risk(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | None = Non
         interval: Monte Carlo interval, "wilson" (default: the Wilson score interval)
             or "clopper-pearson" (exact, coverage at least ``confidence`` for every
             P); ``Risk.interval_method`` says which was used.
+        client: a Dask cluster to draw and classify the samples on (a
+            ``dask.distributed.Client``, a scheduler address or ``"local:N"``): one
+            task per segment of 2^20 samples, whose sums are added in order, so the
+            probability, interval and histogram are the same bits as in one process
+            for one key.  Needs ``pip install 'tetherjax[cluster]'``.
 
     Returns:
         :class:`Risk`.  Bad input raises :class:`RiskInputError` (a ValueError) naming
@@ -413,6 +486,10 @@ def risk(distributions: Mapping[str, Any], fixed: Mapping[str, Any] | None = Non
         >>> print(f"P = {r.probability:.3f} [{r.interval[0]:.3f}, {r.interval[1]:.3f}]")   # exact: 0.4002
         P = 0.398 [0.391, 0.404]
     """
+    if client is not None:
+        from .._cluster.client import check_client
+
+        check_client(client)
     problem = make_problem(distributions, fixed, correlation, system, atmosphere)
     return run(problem, samples=samples, key=key, method=method, confidence=confidence,
-               chunk_size=chunk_size, keep=keep, shift=shift, interval=interval)
+               chunk_size=chunk_size, keep=keep, shift=shift, interval=interval, client=client)

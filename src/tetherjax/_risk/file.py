@@ -25,6 +25,8 @@ f107a, ap, ...; or ``model = "exponential"`` with rho0, scale_height, h0, or
 
 from __future__ import annotations
 
+import contextlib
+
 import dataclasses
 import re
 from pathlib import Path
@@ -284,7 +286,7 @@ class RiskRun:
 
 def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
                   samples: int | None = None, plots: bool = True,
-                  quiet: bool = False) -> RiskRun:
+                  quiet: bool = False, client: Any = None) -> RiskRun:
     """Run a risk file: P(unstable) with its interval and margin histogram, the
     design search and the P-against-design-input curve where asked; writes
     ``OUT/NAME.nc`` and PNGs ``OUT/NAME-margin.png`` (and ``OUT/NAME-design.png``).
@@ -297,6 +299,9 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
         samples: override the file's sample count.
         plots: write the PNGs.
         quiet: no progress on the terminal.
+        client: a Dask cluster for the probability and the curve's points (as for
+            :func:`tetherjax.risk`: a ``distributed.Client``, an address or
+            ``"local:N"``, connected once for the whole file); the same bits.
 
     Returns:
         ``RiskRun``: the :class:`Risk`, the :class:`Design` (or None) and the ``paths``
@@ -330,6 +335,12 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
     n = int(samples or spec.samples)
     key = jax.random.key(spec.seed)
     progress = Progress(f"risk {spec.name}", quiet=quiet)
+    stack = contextlib.ExitStack()
+    if client is not None:
+        from .._cluster.client import check_client, session
+
+        check_client(client)
+        client = stack.enter_context(session(client, quiet))
     try:
         problem = make_problem(spec.distributions, spec.fixed, spec.correlation,
                                spec.system, spec.atmosphere)
@@ -341,7 +352,7 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
         with progress.stage(f"classifying {n:,} samples (compiling first)"):
             r = run(problem, samples=n, key=key, method=spec.method,
                     confidence=spec.confidence, chunk_size=chunk, keep=spec.keep, shift=shift,
-                    interval=spec.interval)
+                    interval=spec.interval, client=client)
         design = None
         curve = None
         curve_values = spec.curve
@@ -363,7 +374,7 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
                 raise RiskFileError(f"{path}: curve: needs a [design] table naming the input")
             rows = [run(problem.with_values({cname: float(v)}), samples=n, key=key,
                         method=spec.method, confidence=spec.confidence, chunk_size=chunk,
-                        keep=0, shift=shift, interval=spec.interval)
+                        keep=0, shift=shift, interval=spec.interval, client=client)
                     for v in progress.bar(curve_values, f"P against {cname}", unit="pt")]
             curve = {"values": np.asarray(curve_values),
                      "probability": np.array([x.probability for x in rows]),
@@ -371,6 +382,8 @@ def run_risk_file(path: str | Path, out_dir: str | Path = "results", *,
                      "high": np.array([x.interval[1] for x in rows])}
     except RiskInputError as exc:
         raise RiskFileError(f"{path}: {exc}") from None
+    finally:
+        stack.close()
     ds = to_dataset(spec, r, design, curve)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -55,9 +55,10 @@ def blocks_per_chunk(chunk_size: int, n: int) -> int:
     return max(1, min(int(chunk_size) // BLOCK, n_blocks(n)))
 
 
-def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: Any, k: int) -> Any:
-    """Sum of ``stats(j, mask)`` over the blocks j of a stream of ``n`` samples,
-    ``k`` blocks per chunk (static; see :func:`blocks_per_chunk`).
+def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: Any, k: int, first: Any = 0) -> Any:
+    """Sum of ``stats(j, mask)`` over the blocks j of a stream of ``n`` samples, from
+    block ``first`` (may be traced) on, in block order from zero, ``k`` blocks per
+    chunk (static; see :func:`blocks_per_chunk`).
 
     ``stats`` gets the block index and its sample mask (it draws the block's normals
     itself, with :func:`block_normals`) and must return a pytree of per-block sums that
@@ -66,7 +67,8 @@ def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: Any, k: int) -> 
     ``jax.jvp`` goes through it in bounded memory (reverse mode would store every
     chunk)."""
     n = jnp.asarray(n, jnp.int64)
-    nb = (n + BLOCK - 1) // BLOCK
+    first = jnp.asarray(first, jnp.int64)
+    nb = jnp.maximum((n + BLOCK - 1) // BLOCK - first, 0)
     n_chunks = (nb + k - 1) // k
 
     def one(j):
@@ -76,7 +78,7 @@ def accumulate(stats: Callable[[jax.Array, jax.Array], Any], n: Any, k: int) -> 
                         jax.eval_shape(one, jnp.int64(0)))
 
     def chunk(c, total):
-        js = c * k + jnp.arange(k, dtype=jnp.int64)
+        js = first + c * k + jnp.arange(k, dtype=jnp.int64)
         per_block = jax.vmap(one)(js)
 
         def add(acc, s):

@@ -64,6 +64,8 @@ def sweep(
     store: str | os.PathLike[str] | None = None,
     inputs: Any = None,
     model: Any = None,
+    client: Any = None,
+    lazy: bool = False,
 ) -> "xr.Dataset":
     """Evaluate the stability kernels over the grid spanned by 1-D parameter axes.
 
@@ -101,6 +103,16 @@ def sweep(
         model: a :class:`tetherjax.Model` (e.g. ``tetherjax.models.reel``): sweep its
             parameters through the generic engine instead (``valid``, ``stable``,
             ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`).
+        client: with ``store``, compute the store's blocks on a Dask cluster, one task
+            per block (:mod:`tetherjax._sweep.cluster`): a ``dask.distributed.Client``,
+            a scheduler's address (``"tcp://HOST:PORT"``) or ``"local:N"`` (N worker
+            processes started on this machine for this sweep).  The store is the same,
+            bit for bit, as without a cluster; lost workers' blocks are redone.  Needs
+            ``pip install 'tetherjax[cluster]'``.
+        lazy: return at once a Dataset backed by dask arrays, one task per block of
+            about ``chunk_size`` points (:mod:`tetherjax._sweep.lazy`): a value is
+            computed when asked (``.compute()``, ``.values``, ``.to_zarr``), on the
+            active Dask scheduler, with the same bits as an eager sweep.  Needs dask.
 
     Returns:
         :class:`xarray.Dataset` with one dimension per axis (coordinates carry
@@ -138,7 +150,22 @@ def sweep(
          [False False  True]
          [False False False]]
     """
+    if client is not None:
+        from .._cluster.client import check_client
+
+        check_client(client)
+        if store is None:
+            raise ValueError("client= needs store=PATH.zarr on a file system every worker "
+                             "shares: each block task writes its results there")
+        if lazy:
+            raise ValueError("lazy=True computes on the active Dask scheduler when a value is "
+                             "asked for; client= is for store sweeps: give one of them")
+    if lazy and store is not None:
+        raise ValueError("lazy=True and store= exclude each other: a store sweep already "
+                         "returns the store opened lazily (backed by dask arrays)")
     if model is not None:
+        if client is not None or lazy:
+            raise ValueError("client= and lazy= are not supported with model= yet")
         # A user's model (tetherjax.Model): its own per-point kernel, in bounded
         # chunks; see tetherjax._sweep.model_sweep (stores and devices: Note only).
         if store is not None or devices is not None or inputs is not None:
@@ -163,8 +190,15 @@ def sweep(
     if store is not None:
         from .store import sweep_to_store
 
+        runner = None
+        if client is not None:  # each block a task on the cluster (store.py knows nothing of it)
+            import functools
+
+            from .cluster import run_blocks
+
+            runner = functools.partial(run_blocks, client)
         return sweep_to_store(
-            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices, bound
+            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices, bound, runner
         )
     from .sharding import process_info
 
@@ -173,6 +207,10 @@ def sweep(
             "a multi-host sweep (jax.process_count() > 1) needs store=PATH.zarr on a "
             "file system all hosts share: each process writes its own blocks there"
         )
+    if lazy:
+        from .lazy import lazy_sweep
+
+        return lazy_sweep(axes, fixed_values, wanted, chunk, spacing, attrs, devices, bound)
     plan = _plan(axes, wanted, chunk, bound)
     aux = None if bound is None else bound.aux
     full_out, outer_out = _evaluate(plan, axes, fixed_values, quiet, devices, aux)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import sys
 import time
@@ -665,6 +666,7 @@ def run_sweep_file(
     store: str | Path | None = None,
     devices: int | None = None,
     allow_import: bool = False,
+    client: Any = None,
 ) -> SweepRun:
     """Run a sweep file: compute the sweep, write ``OUT_DIR/NAME.nc`` and
     ``OUT_DIR/NAME.png``.  ``allow_import``: as for :func:`load_sweep_file` (a model
@@ -688,6 +690,8 @@ def run_sweep_file(
         store: a Zarr store ``PATH.zarr`` to write the results to, block by block (resumable).
         devices: number of local JAX devices to use (default: all).
         allow_import: as for :func:`load_sweep_file`.
+        client: with ``store``, a Dask cluster to compute the blocks on (as for
+            :func:`tetherjax.sweep`: a ``distributed.Client``, an address or ``"local:N"``).
 
     Returns:
         ``SweepRun``: the ``dataset``, the paths written (``nc_path``, ``png_path``; no
@@ -716,6 +720,9 @@ def run_sweep_file(
     text, data = _read(path)
     kind = _sweep_kind(data)
     if kind is not None:  # e.g. a user's tetherjax.Model: tetherjax._sweep.model_file
+        if client is not None:
+            raise SweepFileError("--scheduler (a Dask cluster) is not supported for model "
+                                 "sweep files yet: they run in this process")
         return kind.run(path, data, text, out_dir, quiet, chunk_size, store, devices,
                         allow_import)
     spec = parse_sweep(data, path, text)
@@ -743,6 +750,7 @@ def run_sweep_file(
         devices=devices,
         store=store,
         inputs=spec.inputs,
+        client=client,
     )
     seconds = time.perf_counter() - start
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -54,7 +54,9 @@ shape is the store's: resuming with another ``chunk_size`` keeps it.
 
 Multi-host runs (``jax.distributed``): process p computes the blocks whose index is
 p modulo ``jax.process_count()``, into the same store on a shared file system;
-process 0 creates the store, the others wait for it to appear.
+process 0 creates the store, the others wait for it to appear.  On a Dask cluster
+(``client=``) this process plans, creates and resumes the store and every block is
+a task on a worker, with the same protocol (:mod:`tetherjax._sweep.cluster`).
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ import json
 import math
 import os
 import shutil
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -502,6 +505,25 @@ def _discard(path: Path, blocks: _Blocks, index: int, full, outer) -> None:
             os.unlink(path / key)
 
 
+def _remove_partial_writes(path: Path, variables) -> int:
+    """Remove the temporaries Zarr writes a chunk into before renaming it
+    (``VARIABLE/KEY-STEM.UUID.partial``) that a killed writer left; only when no writer
+    is active (they cannot be told apart by block).  Returns how many."""
+    import contextlib
+
+    n = 0
+    for q in variables:
+        folder = path / q
+        if not folder.is_dir() or folder.is_symlink():
+            continue
+        for tmp in folder.glob("*.partial"):
+            if tmp.is_file() and not tmp.is_symlink():
+                with contextlib.suppress(FileNotFoundError):
+                    tmp.unlink()
+                    n += 1
+    return n
+
+
 def _mark_done(path: Path, index: int, counts: dict) -> None:
     """Create block ``index``'s completion marker atomically (write a new temporary
     ``.INDEX.PID.XXXXXXXX.tmp``, then rename; never through a link).
@@ -795,31 +817,118 @@ def _block_axes(blocks: _Blocks, plan, axes: dict[str, np.ndarray], lam: float, 
     return tuple(padded(n) for n in plan.other), lam_axis
 
 
-def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out) -> dict[str, int]:
-    """Write one block's host arrays to the store; returns its counts."""
+def _block_data(blocks: _Blocks, plan, index: int, full_out, outer_out):
+    """One block's host arrays in the grid's dimension order, cut to the block's
+    extent at the grid's edges: ``(full, outer)``, the λ-free variables (``outer``)
+    without the λ dimension, present only at the blocks of the first λ block."""
     names, region = blocks.names, blocks.region(index)
     extent = tuple(slice(0, s.stop - s.start) for s in region)
     other_b = tuple(blocks.block[names.index(n)] for n in plan.other)
-    data = {}
+    full = {}
     for q, values in full_out.items():
         array = values.reshape(other_b + (plan.n_lam,))
         if plan.lam_swept:
             array = np.moveaxis(array, -1, names.index("lam"))
-        data[q] = array.reshape(blocks.block)[extent]
-        arrays[q][region] = data[q]
-    first_lam = not plan.lam_swept or region[names.index("lam")].start == 0
-    if first_lam:
+        full[q] = array.reshape(blocks.block)[extent]
+    outer = {}
+    if not plan.lam_swept or region[names.index("lam")].start == 0:
         keep = [i for i, n in enumerate(names) if n != "lam"]
         for q, values in outer_out.items():
-            arrays[q][tuple(region[i] for i in keep)] = values.reshape(other_b)[
-                tuple(extent[i] for i in keep)
-            ]
-    counts = {"points": int(data["valid"].size), "valid": int(np.count_nonzero(data["valid"]))}
-    if "stable" in data:
-        counts["stable"] = int(np.count_nonzero(data["stable"]))
-    keys = integrity.chunk_keys(blocks, index, full_out, outer_out if first_lam else ())
+            outer[q] = values.reshape(other_b)[tuple(extent[i] for i in keep)]
+    return full, outer
+
+
+def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out) -> dict[str, int]:
+    """Write one block's host arrays to the store; returns its counts."""
+    names, region = blocks.names, blocks.region(index)
+    full, outer = _block_data(blocks, plan, index, full_out, outer_out)
+    for q, values in full.items():
+        arrays[q][region] = values
+    keep = [i for i, n in enumerate(names) if n != "lam"]
+    for q, values in outer.items():
+        arrays[q][tuple(region[i] for i in keep)] = values
+    counts = {"points": int(full["valid"].size), "valid": int(np.count_nonzero(full["valid"]))}
+    if "stable" in full:
+        counts["stable"] = int(np.count_nonzero(full["stable"]))
+    keys = integrity.chunk_keys(blocks, index, full_out, outer_out if outer else ())
     counts["chunks"] = integrity.record(Path(arrays["valid"].store.root), keys)
     return counts
+
+
+class _BlockComputer:
+    """Computes blocks of one store sweep and writes each, then its marker.
+
+    One kernel call computes a whole block (every tile of it) on each of D local
+    devices; the grid's edge blocks are padded to the block shape, so there is one
+    compiled program.  Used in the process that runs a sweep, and in each worker of
+    a Dask cluster (:mod:`tetherjax._sweep.cluster`), which keeps one per store."""
+
+    def __init__(self, path: Path, blocks: _Blocks, axes, fixed, wanted, inputs=None, devices=None,
+                 write: bool = True) -> None:
+        from .sharding import resolve_devices
+
+        self.path, self.blocks, self.axes, self.fixed = path, blocks, axes, fixed
+        block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
+        self.plan = _plan(block_axes, wanted, 1 << 62, inputs)
+        self.kernel = _Kernel(self.plan, fixed, resolve_devices(devices),
+                              None if inputs is None else inputs.aux)
+        self.arrays = None
+        if write:
+            group = _import_zarr().open_group(str(path), mode="r+")
+            self.arrays = {q: group[q] for q in self.plan.full_names + self.plan.outer_names}
+
+    @property
+    def n(self) -> int:
+        """Blocks per step: one per device."""
+        return self.kernel.n
+
+    def dispatch(self, step: list[int]):
+        """Start computing blocks ``step`` (at most one per device; asynchronous)."""
+        # A short last step repeats its last block on the idle devices (dropped).
+        padded = step + step[-1:] * (self.n - len(step))
+        lam = self.fixed.get("lam", 0.0)
+        placed = self.kernel.place([_block_axes(self.blocks, self.plan, self.axes, lam, i) for i in padded])
+        return step, self.kernel.run([0] * self.n, placed)
+
+    def host(self, step: list[int], result):
+        """A dispatched step's results on the host: ``[(index, full, outer)]`` with
+        each block's arrays in the grid's dimension order (:func:`_block_data`)."""
+        out = []
+        for i, host in zip(step, self.kernel.fetch(result)):
+            full_out, outer_out = _host_arrays(self.plan)
+            _copy_out(self.plan, full_out, outer_out, 0, *host)
+            out.append((i, full_out, outer_out))
+        return out
+
+    def write(self, step: list[int], result) -> int:
+        """Write a dispatched step's blocks and their markers; returns its points."""
+        return self.write_host(self.host(step, result))
+
+    def write_host(self, hosted) -> int:
+        """Write blocks already on the host (:meth:`host`) and their markers; returns
+        their points."""
+        n = 0
+        for i, full_out, outer_out in hosted:
+            _mark_done(self.path, i, _write_block(self.arrays, self.blocks, self.plan, i, full_out, outer_out))
+            n += self.blocks.points(i)
+        return n
+
+    def run(self, todo: list[int], bar=None) -> None:
+        """Compute and write blocks ``todo``, one step in flight while the previous
+        one is written (JAX dispatches asynchronously)."""
+        steps = [todo[i : i + self.n] for i in range(0, len(todo), self.n)]
+        if not steps:
+            return
+        pending = self.dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
+        for step in steps[1:]:
+            following = self.dispatch(step)
+            points = self.write(*pending)
+            if bar is not None:
+                bar.update(points)
+            pending = following
+        points = self.write(*pending)
+        if bar is not None:
+            bar.update(points)
 
 
 def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None) -> tuple[_Blocks, dict]:
@@ -866,9 +975,13 @@ def sweep_to_store(
     quiet: bool,
     devices: int | Sequence[Any] | None,
     inputs=None,
+    runner=None,
 ) -> "xr.Dataset":
     """The body of ``tetherjax.sweep(..., store=PATH)`` (checked arguments): compute
-    this process's unmarked blocks into the store, return it opened lazily."""
+    this process's unmarked blocks into the store, return it opened lazily.
+    ``runner(path, blocks, axes, fixed, wanted, inputs, todo, quiet)`` computes the
+    blocks ``todo`` elsewhere instead (a Dask cluster:
+    :func:`tetherjax._sweep.cluster.run_blocks`)."""
     import contextlib
 
     from .lock import store_lock
@@ -877,11 +990,14 @@ def sweep_to_store(
     path = Path(store)
     _import_zarr()
     index, count = process_info()
+    if runner is not None and count > 1:
+        raise ValueError("client= (a Dask cluster) and a multi-host jax.distributed run exclude "
+                         "each other: the cluster's scheduler already spreads the blocks")
     # One writer at a time on one machine (a multi-host run splits the blocks instead).
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
         try:
-            _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs)
+            _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs, runner)
         except OSError as exc:
             raise _store_write_error(path, exc) from None
     return _open_dataset(path)
@@ -904,20 +1020,21 @@ def _store_write_error(path: Path, exc: OSError) -> OSError:
 
 
 def _sweep_into(
-    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None
+    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None, runner=None
 ) -> None:
     import sys
 
-    from .sharding import process_info, resolve_devices
+    from .sharding import process_info
 
-    zarr = _import_zarr()
+    _import_zarr()
     blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}), inputs)
     index, count = process_info()
-    if count == 1:  # the only writer (it holds the lock): no marker write is under way
-        for tmp in (path / DONE).glob(".*.tmp"):
-            tmp.unlink(missing_ok=True)
     layout = _layout(path)
     _, full, outer = layout
+    if count == 1:  # the only writer (it holds the lock): no write is under way
+        for tmp in (path / DONE).glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+        _remove_partial_writes(path, full + outer)
     done, bad, _ = _verified(path, layout)
     if bad:
         for i in bad:
@@ -932,43 +1049,61 @@ def _sweep_into(
             )
     mine = [i for i in range(blocks.n) if i % count == index]
     todo = [i for i in mine if i not in done]
-    if todo:
+    if todo and runner is not None:
+        # Each block a task elsewhere (a Dask cluster); a task first removes whatever a
+        # killed one left of its block (not this process: a task of a killed earlier
+        # client may still be writing it).
+        runner(path, blocks, axes, fixed, wanted, inputs, todo, quiet)
+    elif todo:
         # Whatever a killed run left of these blocks goes first: Zarr then writes
         # every chunk from nothing, never merging into a torn one.
         for i in todo:
             _discard(path, blocks, i, full, outer)
-        devices = resolve_devices(devices)
-        block_axes = {n: np.empty(b) for n, b in zip(blocks.names, blocks.block)}
-        # One kernel call computes a whole block: m = every tile of the block.
-        plan = _plan(block_axes, wanted, 1 << 62, inputs)
-        kernel = _Kernel(plan, fixed, devices, None if inputs is None else inputs.aux)
-        group = zarr.open_group(str(path), mode="r+")
-        arrays = {q: group[q] for q in plan.full_names + plan.outer_names}
-        steps = [todo[i : i + kernel.n] for i in range(0, len(todo), kernel.n)]
-
-        def dispatch(step: list[int]):
-            # A short last step repeats its last block on the idle devices (dropped).
-            padded = step + step[-1:] * (kernel.n - len(step))
-            placed = kernel.place([_block_axes(blocks, plan, axes, fixed.get("lam", 0.0), i) for i in padded])
-            return step, kernel.run([0] * kernel.n, placed)
-
-        def write(step: list[int], result) -> int:
-            n = 0
-            for i, host in zip(step, kernel.fetch(result)):
-                full_out, outer_out = _host_arrays(plan)
-                _copy_out(plan, full_out, outer_out, 0, *host)
-                _mark_done(path, i, _write_block(arrays, blocks, plan, i, full_out, outer_out))
-                n += blocks.points(i)
-            return n
-
+        computer = _BlockComputer(path, blocks, axes, fixed, wanted, inputs, devices)
         total = sum(blocks.points(i) for i in mine)
-        with _progress(total, quiet, kernel.n, initial=total - sum(blocks.points(i) for i in todo)) as bar:
-            pending = dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
-            for step in steps[1:]:
-                following = dispatch(step)
-                bar.update(write(*pending))
-                pending = following
-            bar.update(write(*pending))
+        done_points = total - sum(blocks.points(i) for i in todo)
+        with _progress(total, quiet, computer.n, initial=done_points) as bar:
+            computer.run(todo, bar)
+
+
+@dataclasses.dataclass(frozen=True)
+class BlockJob:
+    """Everything a process needs to compute any block of one sweep (small: the 1-D
+    axes, not the grid); ``path`` (absolute) is the store to write to, or None."""
+
+    names: tuple[str, ...]
+    sizes: tuple[int, ...]
+    block: tuple[int, ...]
+    axes: dict[str, np.ndarray]
+    fixed: dict[str, float]
+    wanted: frozenset[str]
+    inputs: Any
+    fingerprint: str
+    path: str | None = None
+
+
+_COMPUTERS: "dict[tuple, _BlockComputer]" = {}
+BLOCK_LOCK = threading.Lock()
+"""One block is computed at a time per process (JAX already uses its cores): hold
+this lock around :func:`block_computer` and the computation."""
+
+
+def block_computer(job: BlockJob) -> "_BlockComputer":
+    """The computer of ``job``'s blocks in this process (on its first device: a
+    machine with several GPUs runs one worker per GPU; writing to ``job.path`` if
+    given), compiled once and kept for its sweep's next blocks (the last four
+    sweeps')."""
+    key = (job.path, job.fingerprint, job.block)
+    computer = _COMPUTERS.pop(key, None)
+    if computer is None:
+        blocks = _Blocks(job.names, job.sizes, job.block)
+        path = None if job.path is None else Path(job.path)
+        computer = _BlockComputer(path, blocks, job.axes, job.fixed, job.wanted, job.inputs,
+                                  devices=1, write=path is not None)
+    _COMPUTERS[key] = computer  # most recently used last
+    while len(_COMPUTERS) > 4:
+        del _COMPUTERS[next(iter(_COMPUTERS))]
+    return computer
 
 
 # --------------------------------------------------------------------------- dry run

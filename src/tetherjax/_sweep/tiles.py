@@ -281,17 +281,24 @@ def _copy_out(
     return done
 
 
-def _progress(total: int, quiet: bool, n_devices: int, initial: int = 0):
+def _progress(total: int, quiet: bool, n_devices: int, initial: int = 0, where: str | None = None):
     """The progress bar: points done (computed and, for a store, written), points/s
     and the time left, over all devices; on a terminal only (never into a log), and
     left on screen at the end, so that a finished sweep shows what it did.  Until the
     first chunk is done (it waits for XLA's compilation) the bar says "compiling"."""
     from .._output.progress import Progress
 
-    where = f" on {n_devices} devices" if n_devices > 1 else ""
+    if where is None:
+        where = f" on {n_devices} devices" if n_devices > 1 else ""
     return Progress("sweep" + where, quiet=quiet).bar(total=total, initial=initial, unit="pt",
                                                       first="compiling")
 
+
+
+def _var_attrs(plan: "_Plan", q: str) -> dict[str, str]:
+    """A data variable's ``long_name`` and ``units`` (none where dimensionless)."""
+    units, long_name = plan.meta[q]
+    return {"long_name": long_name} | ({} if units is None else {"units": units})
 
 
 def _dataset(
@@ -326,16 +333,12 @@ def _dataset(
         }
         coords[n] = (n, axes[n], attrs_n)
 
-    def var_attrs(q: str) -> dict[str, str]:
-        units, long_name = plan.meta[q]
-        return {"long_name": long_name} | ({} if units is None else {"units": units})
-
     data_vars = {}
     for q in plan.meta:
         if q in full_out:
-            data_vars[q] = (names, full_array(q), var_attrs(q))
+            data_vars[q] = (names, full_array(q), _var_attrs(plan, q))
         elif q in outer_out:
-            data_vars[q] = (other, outer_out[q].reshape(other_shape), var_attrs(q))
+            data_vars[q] = (other, outer_out[q].reshape(other_shape), _var_attrs(plan, q))
 
     fixed_only = {n: v for n, v in fixed.items() if n not in axes}
     ds_attrs: dict[str, Any] = {

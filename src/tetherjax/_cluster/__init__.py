@@ -1,0 +1,1 @@
+"""Dask clusters (see client.py)."""
