@@ -47,6 +47,11 @@ Trials:
   peers    two --distributed processes on 127.0.0.1, one SIGKILLed at a random
            moment: the other ends with one line (exit 1), both resume the store to
            complete; and a rank started alone times out with one line
+  cluster  (issue 24; --cluster N trials) a `--scheduler` store sweep on a Dask
+           LocalCluster of 2 worker processes, with a worker (restarted by its
+           nanny) or the client process SIGKILLed at a random moment; after a killed
+           client the same command again.  The run must end with exit 0, the store
+           byte-identical to the one-process store and `tetherjax verify` passing
 Every comparison is of every file of the store, byte for byte (the lock file is
 never left behind either).
 """
@@ -823,6 +828,64 @@ def peer_death(trials: int = 4, timeout: float = 10.0, seed: int = 27) -> list[b
     return oks
 
 
+def cluster_kills(work: Path, trials: int = 8, seed: int = 24) -> list[bool]:
+    """Issue 24: see the module docstring (kind ``cluster``)."""
+    from distributed import Client, LocalCluster
+
+    from tetherjax._cluster.client import TASK_THREADS, _worker_plugin
+    from tetherjax._sweep.file import run_sweep_file
+
+    rng = random.Random(seed)
+    toml = work / "cluster.toml"
+    toml.write_text(TOML)
+    reference = work / "cluster-ref.zarr"
+    run_sweep_file(toml, work / "out", quiet=True, store=reference, chunk_size=int(CHUNK))
+    expected = files(reference)
+    from tetherjax._sweep.store import store_status
+
+    n_blocks = store_status(reference).n_blocks
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    oks = []
+    with LocalCluster(n_workers=2, threads_per_worker=TASK_THREADS, dashboard_address=None) as lc, \
+            Client(lc) as client:
+        client.register_plugin(_worker_plugin(2), name="tetherjax-pin-cores")
+        for trial in range(trials):
+            store = work / f"cluster-{trial}.zarr"
+            args = [sys.executable, "-m", "tetherjax", "sweep", str(toml), "--store", str(store),
+                    "--chunk-size", CHUNK, "--scheduler", lc.scheduler_address, "--quiet",
+                    "-o", str(work / "out")]
+            child = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            done = store / ".tetherjax" / "done"
+            target = rng.randint(1, n_blocks // 2)  # kill with most blocks still to do
+
+            def marked() -> int:
+                return sum(1 for f in done.iterdir() if f.name.isdigit()) if done.is_dir() else 0
+
+            while child.poll() is None and marked() < target:
+                time.sleep(0.001)
+            victim = rng.choice(("worker", "client"))
+            at = marked()
+            if victim == "worker":
+                os.kill(rng.choice(sorted(client.run(os.getpid).values())), signal.SIGKILL)
+                _, err = child.communicate(timeout=600)
+                code = child.returncode
+            else:
+                child.kill()
+                child.communicate()
+                again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=600)
+                code, err = again.returncode, again.stderr
+            client.wait_for_workers(2, timeout=120)
+            identical = files(store) == expected
+            verified = subprocess.run([sys.executable, "-m", "tetherjax", "verify", str(store)],
+                                      env=env, capture_output=True).returncode == 0
+            ok = code == 0 and identical and verified
+            print(f"  cluster  trial {trial + 1:3d}: {victim} killed with {at} of {n_blocks} blocks marked; "
+                  f"exit {code}, identical {identical}, verify {'ok' if verified else 'FAILED'}"
+                  + ("" if ok else f" ({err.strip()[-300:]})"), flush=True)
+            oks.append(ok)
+    return oks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kills", type=int, default=12)
@@ -833,7 +896,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--outputs", type=int, default=6,
                     help="trials of each output attack (signal-write: half as many)")
-    ap.add_argument("--only", default="kill,term,writers,damage,metadata,disk,files,outputs,extremes,hangs,peers",
+    ap.add_argument("--cluster", type=int, default=8, help="trials of the Dask cluster kills")
+    ap.add_argument("--only", default="kill,term,writers,damage,metadata,disk,files,outputs,extremes,hangs,peers,cluster",
                     help="comma-separated kinds of trial to run ('outputs': every output "
                     f"attack, or some of {', '.join(OUTPUT_ATTACKS)})")
     args = ap.parse_args()
@@ -867,6 +931,8 @@ def main() -> None:
             c.results["hangs"] = hang_watchdog()
         if "peers" in only:
             c.results["peers"] = peer_death()
+        if "cluster" in only:
+            c.results["cluster"] = cluster_kills(Path(work), args.cluster)
         attacks = run_output_attacks(c, only, args.outputs)
         print("\nkind      trials  identical")
         for kind, oks in c.results.items():

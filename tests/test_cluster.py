@@ -261,3 +261,13 @@ def test_without_dask_client_and_lazy_say_what_to_install(monkeypatch, tmp_path)
     with pytest.raises(ImportError, match=r"pip install 'tetherjax\[cluster\]'"):
         tj.sweep(AXES, quantities=["stable"], lazy=True)
     assert not (tmp_path / "z.zarr").exists()
+
+
+def test_a_model_sweep_on_the_cluster_is_the_in_process_store_byte_for_byte(client, tmp_path):
+    from tetherjax.models import note
+
+    axes = {"lam": np.geomspace(1e-6, 1e-3, 40), "ea_m": np.geomspace(1.0, 1e3, 30)}
+    kw = dict(quantities=["stable", "hopf"], model=note, chunk_size=64, quiet=True)
+    tj.sweep(axes, store=tmp_path / "here.zarr", **kw)
+    tj.sweep(axes, store=tmp_path / "there.zarr", client=client, **kw)
+    _assert_same_store(tmp_path / "here.zarr", tmp_path / "there.zarr")

@@ -86,3 +86,60 @@ def test_out_of_range_messages_print_units_but_never_1():
     with pytest.raises(tj.ParameterError) as err:
         tj.models.reel.params(tau=-1.0)
     assert str(err.value) == "tau = -1.0 s is outside the allowed range (0, inf) s (model 'reel')"
+
+
+MODEL_AXES = {"lam": np.geomspace(1e-6, 1e-3, 40), "ea_m": np.geomspace(1.0, 1e3, 30)}
+MODEL_CHILD = """
+import sys, numpy as np, tetherjax as tj
+from tetherjax.models import note
+axes = {"lam": np.geomspace(1e-6, 1e-3, 40), "ea_m": np.geomspace(1.0, 1e3, 30)}
+tj.sweep(axes, quantities=["stable", "hopf"], model=note, store=sys.argv[1], chunk_size=16, quiet=True)
+"""
+
+
+def _store_files(store: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
+
+
+def test_a_model_sweep_into_a_store_equals_memory_and_resumes_after_sigkill(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    kw = dict(quantities=["stable", "hopf"], model=note, chunk_size=16, quiet=True)
+    memory = tj.sweep(MODEL_AXES, **kw)
+    reference = tj.sweep(MODEL_AXES, store=tmp_path / "ref.zarr", **kw)
+    for q in memory.data_vars:
+        assert np.array_equal(memory[q].values, reference[q].values, equal_nan=True), q
+    assert tj.store_status(tmp_path / "ref.zarr").n_blocks > 40
+    # Killed with SIGKILL once a few blocks are written, then the same call again.
+    script = tmp_path / "child.py"
+    script.write_text(MODEL_CHILD)
+    path = tmp_path / "killed.zarr"
+    child = subprocess.Popen([sys.executable, str(script), str(path)],
+                             env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    done = path / ".tetherjax" / "done"
+    deadline = time.monotonic() + 240
+    while child.poll() is None and time.monotonic() < deadline:
+        if done.is_dir() and sum(p.name.isdigit() for p in done.iterdir()) >= 3:
+            break
+        time.sleep(0.002)
+    child.send_signal(signal.SIGKILL)
+    child.wait(30)
+    marked = sum(p.name.isdigit() for p in done.iterdir())
+    assert 3 <= marked < tj.store_status(tmp_path / "ref.zarr").n_blocks
+    resumed = tj.sweep(MODEL_AXES, store=path, **kw)
+    assert _store_files(path) == _store_files(tmp_path / "ref.zarr")
+    assert tj.verify_store(path).ok and tj.verify_store(path).complete
+    assert resumed.attrs["model"] == "note"
+    # Another model sweep into the same store is refused, naming what differs.
+    with pytest.raises(ValueError, match="quantities"):
+        tj.sweep(MODEL_AXES, store=path, **(kw | {"quantities": ["stable"]}))
+
+
+def test_dry_run_of_a_model_sweep_file_says_it_is_one(capsys):
+    assert main(["sweep", str(ROOT / "sweeps" / "reel-gains.toml"), "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "this is a model sweep" in err[0]

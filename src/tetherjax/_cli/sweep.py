@@ -41,8 +41,15 @@ def run(args: argparse.Namespace) -> int:
             return supervise("sweep", args.argv, args.store, timeout)
         initialize_distributed(timeout)
     if args.dry_run:
+        from pathlib import Path
+
+        from .._sweep.file import _read, _sweep_kind
         from .._sweep.store import dry_run
 
+        if _sweep_kind(_read(Path(args.file))[1]) is not None:
+            raise SweepFileError(f"{args.file}: --dry-run sizes sweeps of the Note's groups; "
+                                 "this is a model sweep (its blocks run one at a time: give "
+                                 "--chunk-size to bound their memory)")
         spec = load_sweep_file(args.file, allow_import=args.allow_import)
         plan = dry_run(
             spec.axes,

@@ -119,7 +119,7 @@ def verify_task(indices: list[int], job: _Job) -> dict[int, str]:
 
 
 def run_blocks(client: Any, path: Path, blocks, axes, fixed, wanted, inputs, todo: list[int],
-               quiet: bool) -> None:
+               quiet: bool, engine=None) -> None:
     """Compute blocks ``todo`` of the store at ``path`` on the Dask cluster of
     ``client`` (see the module's docstring), with a progress bar over the whole store."""
     from .. import __version__
@@ -129,8 +129,9 @@ def run_blocks(client: Any, path: Path, blocks, axes, fixed, wanted, inputs, tod
     distributed = import_distributed()
     with session(client, quiet) as connected:
         work = BlockJob(blocks.names, blocks.sizes, blocks.block, dict(axes), dict(fixed),
-                        frozenset(wanted), inputs, fingerprint(_spec(axes, fixed, wanted, inputs)),
-                        os.path.abspath(path))
+                        frozenset(wanted), inputs,
+                        fingerprint(_spec(axes, fixed, wanted, inputs, engine)),
+                        os.path.abspath(path), engine)
         job = _Job(work, __version__)
         [shared] = connected.scatter([job], broadcast=True, hash=False)
         # Keys name the sweep, this run and the block (the dashboard shows them); a run

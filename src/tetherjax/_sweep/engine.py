@@ -102,7 +102,9 @@ def sweep(
             (``sub_altitude``, ``lam``, ``rho_cds_m``, ``margin``, ...) are added.
         model: a :class:`tetherjax.Model` (e.g. ``tetherjax.models.reel``): sweep its
             parameters through the generic engine instead (``valid``, ``stable``,
-            ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`).
+            ``growth_rate``, ``hopf``; :mod:`tetherjax._sweep.model_sweep`), block by
+            block; with ``store`` into a resumable store, with ``client`` on a Dask
+            cluster (the same bits in memory, in a store and on a cluster).
         client: with ``store``, compute the store's blocks on a Dask cluster, one task
             per block (:mod:`tetherjax._sweep.cluster`): a ``dask.distributed.Client``,
             a scheduler's address (``"tcp://HOST:PORT"``) or ``"local:N"`` (N worker
@@ -164,16 +166,10 @@ def sweep(
         raise ValueError("lazy=True and store= exclude each other: a store sweep already "
                          "returns the store opened lazily (backed by dask arrays)")
     if model is not None:
-        if client is not None or lazy:
-            raise ValueError("client= and lazy= are not supported with model= yet")
-        # A user's model (tetherjax.Model): its own per-point kernel, in bounded
-        # chunks; see tetherjax._sweep.model_sweep (stores and devices: Note only).
-        if store is not None or devices is not None or inputs is not None:
-            raise ValueError("store=, devices= and inputs= are not supported with model= yet")
-        from .model_sweep import model_sweep
-
-        return model_sweep(model, axes, fixed, quantities, quiet=quiet,
-                           chunk_size=chunk_size, spacing=spacing, attrs=attrs)  # fmt: skip
+        # A user's model (tetherjax.Model): its own block kernel, through the same
+        # blocks, stores and clusters (tetherjax._sweep.model_sweep).
+        return _model_sweep(model, axes, fixed, quantities, quiet, chunk_size, spacing, attrs,
+                            devices, store, inputs, client, lazy)
     axes, fixed_values, wanted, bound = _check_inputs(axes, fixed, quantities, inputs)
     if bound is not None:
         import json
@@ -216,6 +212,31 @@ def sweep(
     full_out, outer_out = _evaluate(plan, axes, fixed_values, quiet, devices, aux)
     return _dataset(plan, axes, fixed_values, spacing, attrs, full_out, outer_out)
 
+
+
+def _model_sweep(model, axes, fixed, quantities, quiet, chunk_size, spacing, attrs, devices,
+                 store, inputs, client, lazy):
+    from .model_sweep import ModelEngine, check_model_sweep, model_sweep
+
+    if devices is not None or inputs is not None or lazy:
+        raise ValueError("devices=, inputs= and lazy=True are not supported with model= yet "
+                         "(a model sweep's blocks run one at a time on one device; client= "
+                         "spreads them over a Dask cluster)")
+    if store is None:
+        return model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
+                           spacing=spacing, attrs=attrs)
+    from .store import sweep_to_store
+
+    axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
+    runner = None
+    if client is not None:
+        import functools
+
+        from .cluster import run_blocks
+
+        runner = functools.partial(run_blocks, client)
+    return sweep_to_store(store, axes, fixed_values, wanted, chunk, dict(spacing or {}), attrs,
+                          quiet, None, None, runner, ModelEngine(model))
 
 
 def _evaluate(

@@ -179,7 +179,7 @@ class SweepKind(NamedTuple):
     :class:`tetherjax.Model`, registered by :mod:`tetherjax._sweep.model_file`)."""
 
     parse: Any  # (path, data, text, allow_import) -> SweepSpec
-    run: Any  # (path, data, text, out_dir, quiet, chunk_size, store, devices, allow_import) -> SweepRun
+    run: Any  # (path, data, text, out_dir, quiet, chunk_size, store, devices, allow_import, client) -> SweepRun
 
 
 SWEEP_KINDS: dict[str, SweepKind] = {}
@@ -720,11 +720,8 @@ def run_sweep_file(
     text, data = _read(path)
     kind = _sweep_kind(data)
     if kind is not None:  # e.g. a user's tetherjax.Model: tetherjax._sweep.model_file
-        if client is not None:
-            raise SweepFileError("--scheduler (a Dask cluster) is not supported for model "
-                                 "sweep files yet: they run in this process")
         return kind.run(path, data, text, out_dir, quiet, chunk_size, store, devices,
-                        allow_import)
+                        allow_import, client)
     spec = parse_sweep(data, path, text)
     replaced = check_destinations_and_memory(spec, out_dir, store, chunk_size, devices)
     attrs = {"sweep_name": spec.name, "sweep_file": str(path), "sweep_file_contents": spec.text}

@@ -164,38 +164,61 @@ def parse_model_sweep(path: Path, data: dict[str, Any], text: str = "", allow_im
 
 def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
                          quiet: bool, chunk_size: int | None,
-                         allow_import: bool = False) -> SweepRun:  # fmt: skip
-    """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``."""
+                         allow_import: bool = False, store: Any = None,
+                         client: Any = None) -> SweepRun:  # fmt: skip
+    """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``; with
+    ``store``, the results block by block into that Zarr store (resumable; on a Dask
+    ``client``'s cluster if given) and the map from the store once it is complete."""
     from .._output.maps import plot_map
-    from .model_sweep import model_sweep
+    from .engine import sweep
 
     model, spec = parse_model_sweep(path, data, text, allow_import)
-    replaced = check_destinations(spec, out_dir)  # before computing: folders, names, links
+    replaced = check_destinations(spec, out_dir, store)  # before computing: folders, names, links
     name, axes, fixed, spacing, quantities, plot = (
         spec.name, spec.axes, spec.fixed, spec.spacing, spec.quantities, spec.plot)
     attrs = {"sweep_name": name, "sweep_file": str(path), "sweep_file_contents": text,
              "model_spec": data["model"]}  # fmt: skip
     if spec.description:
         attrs["description"] = spec.description
+    before = 0
+    if store is not None and (Path(store) / ".tetherjax" / "done").is_dir():
+        from .store import points_done_by
+
+        before = points_done_by(store, 0, 1)
     start = time.perf_counter()
     try:
-        ds = model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
-                         spacing=spacing, attrs=attrs)  # fmt: skip
+        ds = sweep(axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size, spacing=spacing,
+                   attrs=attrs, model=model, store=store, client=client)  # fmt: skip
     except ValueError as exc:
         raise SweepFileError(f"{path}: {exc}") from None
     seconds = time.perf_counter() - start
     out_dir.mkdir(parents=True, exist_ok=True)
-    nc_path = write_netcdf(ds, out_dir / f"{name}.nc")
     png_path = out_dir / f"{name}.png"
+    if store is not None:
+        from .store import points_done_by, store_status
+
+        written = time.perf_counter()
+        if store_status(store).complete:
+            plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels,
+                     path=png_path)
+        else:
+            png_path = None
+        return SweepRun(ds, Path(store), png_path, seconds, Path(store), 1,
+                        points_done_by(store, 0, 1) - before, replaced=replaced,
+                        write_seconds=time.perf_counter() - written, axes=tuple(axes))
+    nc_path = write_netcdf(ds, out_dir / f"{name}.nc")
     plot_map(ds, plot.x, plot.y, plot.quantity, slice=plot.slice, panels=plot.panels, path=png_path)
     return SweepRun(ds, nc_path, png_path, seconds, replaced=replaced)
 
 
 def _run(path: Path, data: dict[str, Any], text: str, out_dir: Path, quiet: bool,
-         chunk_size: Any, store: Any, devices: Any, allow_import: bool) -> SweepRun:
-    if store is not None or devices is not None:
-        raise SweepFileError(f"{path}: --store and --devices are not supported for model sweeps yet")
-    return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size, allow_import)
+         chunk_size: Any, store: Any, devices: Any, allow_import: bool,
+         client: Any = None) -> SweepRun:
+    if devices is not None:
+        raise SweepFileError(f"{path}: --devices is not supported for model sweeps yet "
+                             "(--scheduler spreads their blocks over a Dask cluster)")
+    return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size, allow_import,
+                                store, client)
 
 
 register_sweep_kind("model", SweepKind(

@@ -13,6 +13,7 @@ the pointwise results agree.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Iterable, Mapping
@@ -29,6 +30,7 @@ if TYPE_CHECKING:  # pragma: no cover
 from .._spectrum.polynomial import polynomial_point
 from .._spectrum.roots import eigenvalues_point
 from .._stability.hurwitz import is_hurwitz, model_point
+from .store import _block_axes, _block_data, _BlockComputer, _Blocks, _open_arrays, block_shape
 
 MODEL_QUANTITIES: dict[str, tuple[str | None, str]] = {
     "growth_rate": ("1/time", "largest real part of the eigenvalues of the Jacobian at the steady state"),
@@ -140,6 +142,147 @@ def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, i
     return out
 
 
+# --------------------------------------------------------------------------- blocks
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelPlan:
+    """What the block machinery of :mod:`tetherjax._sweep.store` needs to know of a
+    model sweep: every quantity is per point (no λ-free variables), the blocks' arrays
+    are in the grid's dimension order."""
+
+    names: tuple[str, ...]
+    wanted: frozenset[str]
+    units: Mapping[str, str]
+
+    lam_swept = False
+    n_lam = 1
+    outer_names: tuple[str, ...] = ()
+
+    @property
+    def other(self) -> tuple[str, ...]:
+        return self.names
+
+    @property
+    def full_names(self) -> tuple[str, ...]:
+        return tuple(sorted(self.wanted))
+
+    @property
+    def meta(self) -> dict[str, tuple[str | None, str]]:
+        return {q: MODEL_QUANTITIES[q] for q in self.full_names}
+
+    def axis_units(self, name: str) -> tuple[str, str]:
+        return self.units[name], name
+
+
+class ModelBlockComputer(_BlockComputer):
+    """One block of a model sweep at a time: the model's chunk kernel (:func:`_chunk`)
+    on the block's slices of the axes (padded to the block shape at the grid's edges,
+    so there is one compiled program), the declared-linear parameter hoisted within
+    the block.  Every model sweep goes through it (in memory, into a store, on a Dask
+    cluster), so all of them give the same bits."""
+
+    def __init__(self, path, blocks: _Blocks, model: Model, axes, fixed, wanted, write: bool = True):
+        self.path, self.blocks, self.axes, self.fixed = path, blocks, axes, fixed
+        self.model = model
+        self.plan = ModelPlan(blocks.names, frozenset(wanted), dict(model.units))
+        names = blocks.names
+        linear = [n for n in names if n in model.linear]
+        self.inner = linear[0] if linear else None
+        self.other = tuple(n for n in names if n != self.inner)
+        side = dict(zip(names, blocks.block))
+        self.other_shape = tuple(side[n] for n in self.other)
+        self.n_inner = side[self.inner] if self.inner else 1
+        self.static = dict(model=model, other=self.other, other_shape=self.other_shape,
+                           inner=self.inner, m=max(1, math.prod(self.other_shape)),
+                           wanted=frozenset(wanted))  # fmt: skip
+        self.fixed_j = {n: jnp.float64(v) for n, v in fixed.items()}
+        self.arrays = _open_arrays(path, self.plan) if write else None
+
+    @property
+    def n(self) -> int:
+        return 1
+
+    def dispatch(self, step: list[int]):
+        [index] = step
+        padded, _ = _block_axes(self.blocks, self.plan, self.axes, 0.0, index)
+        by_name = dict(zip(self.blocks.names, padded))
+        other = tuple(jnp.asarray(by_name[n]) for n in self.other)
+        inner = jnp.asarray(by_name[self.inner]) if self.inner else jnp.zeros(1)
+        return step, _chunk(0, other, inner, self.fixed_j, **self.static)
+
+    def host(self, step: list[int], result):
+        host = jax.device_get(result)
+        names = self.blocks.names
+        full = {}
+        for q in self.plan.full_names:
+            a = np.asarray(host[q]).reshape(self.other_shape + (self.n_inner,))
+            a = np.moveaxis(a, -1, names.index(self.inner)) if self.inner else a.reshape(self.other_shape)
+            full[q] = np.ascontiguousarray(a).reshape(-1)
+        return [(step[0], full, {})]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ModelEngine:
+    """A model's sweeps for the block machinery of :mod:`tetherjax._sweep.store`
+    (stores, their resume and verification, Dask clusters): its plan, its
+    computer, the Dataset and its description in the store's specification."""
+
+    model: Model
+
+    def describe(self) -> dict[str, Any]:
+        m = self.model
+        return {"name": m.name, "parameters": list(m.names), "linear": sorted(m.linear),
+                "description": m.description or ""}
+
+    def plan(self, names, wanted) -> ModelPlan:
+        return ModelPlan(tuple(names), frozenset(wanted), dict(self.model.units))
+
+    def computer(self, path, blocks, axes, fixed, wanted, write: bool = True) -> ModelBlockComputer:
+        return ModelBlockComputer(path, blocks, self.model, axes, fixed, wanted, write)
+
+    def dataset(self, plan: ModelPlan, axes, fixed, spacing, attrs, full):
+        """The sweep's Dataset: coordinates with units, the quantities of ``full``
+        (arrays of the grid's shape), the fixed parameters and provenance."""
+        import xarray as xr
+
+        from .. import __version__
+        from .._output.units import with_unit
+        from .grid import infer_spacing
+
+        model, names = self.model, plan.names
+        spacing = dict(spacing or {})
+        coords = {n: (n, axes[n], {"units": model.units[n], "long_name": n,
+                                   "spacing": spacing.get(n) or infer_spacing(axes[n])}) for n in names}  # fmt: skip
+        data = {}
+        for q in MODEL_QUANTITIES:
+            if q in full:
+                units, long_name = MODEL_QUANTITIES[q]
+                data[q] = (names, full[q], {"long_name": long_name} | ({} if units is None else {"units": units}))
+        ds_attrs = {
+            "title": f"{model.name} stability sweep over " + ", ".join(names),
+            "source": f"tetherjax generic engine, model {model.name!r}" + (f": {model.description}" if model.description else ""),
+            "model": model.name,
+            "tetherjax_version": __version__,
+            "swept": " ".join(names),
+            "fixed_parameters": "; ".join(with_unit(f"{n} = {v:.10g}", model.units[n]) for n, v in fixed.items()),
+        }
+        for n, v in fixed.items():
+            ds_attrs[f"fixed_{n}"] = v
+        ds_attrs.update(attrs or {})
+        return xr.Dataset(data, coords, ds_attrs)
+
+
+def check_model_sweep(model: Model, axes, fixed, quantities, chunk_size):
+    """The checked arguments of a model sweep: ``(axes, fixed values of every other
+    parameter, quantities, points per block)``."""
+    from .grid import _check_chunk_size
+
+    axes, values, wanted = _check(model, axes, fixed, quantities)
+    chunk = DEFAULT_CHUNK if chunk_size is None else _check_chunk_size(chunk_size, frozenset())
+    return axes, values, wanted, chunk
+
+
 def model_sweep(
     model: Model,
     axes: Mapping[str, Any],
@@ -152,62 +295,34 @@ def model_sweep(
     attrs: Mapping[str, Any] | None = None,
 ):
     """Evaluate ``model``'s stability over the grid of 1-D ``axes`` (see
-    :func:`tetherjax.sweep` with ``model=``); returns an :class:`xarray.Dataset`
+    :func:`tetherjax.sweep` with ``model=``) in memory, a block at a time (one block in
+    flight while the previous one is copied out); returns an :class:`xarray.Dataset`
     with ``valid``, ``stable``, ``growth_rate`` (1/time) and ``hopf`` (Δ_{n-1})."""
-    import xarray as xr
-
-    from .. import __version__
-    from .._output.units import with_unit
-    from .grid import infer_spacing
     from .tiles import _progress
 
-    axes, fixed_values, wanted = _check(model, axes, fixed, quantities)
+    axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
+    engine = ModelEngine(model)
     names = tuple(axes)
-    linear = [n for n in names if n in model.linear]
-    inner = linear[0] if linear else None
-    other = tuple(n for n in names if n != inner)
-    other_shape = tuple(axes[n].size for n in other)
-    n_outer = math.prod(other_shape)
-    inner_axis = axes[inner] if inner else np.zeros(1)
-    chunk = int(chunk_size or DEFAULT_CHUNK)
-    m = max(1, min(n_outer, chunk // inner_axis.size))
-    static = dict(model=model, other=other, other_shape=other_shape, inner=inner, m=m,
-                  wanted=frozenset(wanted))  # fmt: skip
-    fixed_j = {n: jnp.float64(v) for n, v in fixed_values.items()}
-    other_j = tuple(jnp.asarray(axes[n]) for n in other)
-    inner_j = jnp.asarray(inner_axis)
-    host = {q: np.empty((n_outer, inner_axis.size), bool if MODEL_QUANTITIES[q][0] is None else np.float64) for q in wanted}
-    with _progress(n_outer * inner_axis.size, quiet, 1) as bar:
-        for first in range(0, n_outer, m):
-            res = jax.device_get(_chunk(first, other_j, inner_j, fixed_j, **static))
-            k = min(m, n_outer - first)
-            for q in wanted:
-                host[q][first : first + k] = res[q][:k]
-            bar.update(k * inner_axis.size)
+    sizes = tuple(a.size for a in axes.values())
+    blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
+    computer = engine.computer(None, blocks, axes, fixed_values, wanted, write=False)
+    plan = computer.plan
+    full = {q: np.empty(sizes, bool if MODEL_QUANTITIES[q][0] is None else np.float64)
+            for q in plan.full_names}
 
-    def arrange(a):
-        a = a.reshape(other_shape + (inner_axis.size,))
-        if inner is None:
-            return a.reshape(other_shape)
-        return np.moveaxis(a, -1, names.index(inner))
+    def copy(pending) -> int:
+        [(i, block, _)] = computer.host(*pending)
+        data, _ = _block_data(blocks, plan, i, block, {})
+        region = blocks.region(i)
+        for q, values in data.items():
+            full[q][region] = values
+        return blocks.points(i)
 
-    spacing = dict(spacing or {})
-    coords = {n: (n, axes[n], {"units": model.units[n], "long_name": n,
-                               "spacing": spacing.get(n) or infer_spacing(axes[n])}) for n in names}  # fmt: skip
-    data = {}
-    for q in MODEL_QUANTITIES:
-        if q in wanted:
-            units, long_name = MODEL_QUANTITIES[q]
-            data[q] = (names, arrange(host[q]), {"long_name": long_name} | ({} if units is None else {"units": units}))
-    ds_attrs = {
-        "title": f"{model.name} stability sweep over " + ", ".join(names),
-        "source": f"tetherjax generic engine, model {model.name!r}" + (f": {model.description}" if model.description else ""),
-        "model": model.name,
-        "tetherjax_version": __version__,
-        "swept": " ".join(names),
-        "fixed_parameters": "; ".join(with_unit(f"{n} = {v:.10g}", model.units[n]) for n, v in fixed_values.items()),
-    }
-    for n, v in fixed_values.items():
-        ds_attrs[f"fixed_{n}"] = v
-    ds_attrs.update(attrs or {})
-    return xr.Dataset(data, coords, ds_attrs)
+    with _progress(math.prod(sizes), quiet, 1) as bar:
+        pending = computer.dispatch([0])  # compiles (or loads) the kernel: the bar says so
+        for i in range(1, blocks.n):
+            following = computer.dispatch([i])
+            bar.update(copy(pending))
+            pending = following
+        bar.update(copy(pending))
+    return engine.dataset(plan, axes, fixed_values, spacing, attrs, full)

@@ -146,10 +146,12 @@ def _digest(data: bytes) -> str:
 
 
 def _spec(
-    axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str], inputs=None
+    axes: dict[str, np.ndarray], fixed: dict[str, float], wanted: frozenset[str], inputs=None,
+    engine=None,
 ) -> dict:
     """The sweep's specification as JSON-able data (axis values by their hash; with an
-    input map, its description: the atmosphere model, its inputs, the critical input)."""
+    input map, its description: the atmosphere model, its inputs, the critical input;
+    with a model's ``engine``, the model's description)."""
     from .. import __version__
 
     spec = {
@@ -166,6 +168,8 @@ def _spec(
     }
     if inputs is not None:
         spec["inputs"] = json.loads(json.dumps(inputs.describe, sort_keys=True))
+    if engine is not None:
+        spec["model"] = json.loads(json.dumps(engine.describe(), sort_keys=True))
     return spec
 
 
@@ -460,11 +464,14 @@ def _layout(path: Path, attrs: Mapping[str, Any] | None = None) -> tuple[_Blocks
         sizes = tuple(int(spec["axes"][n]["size"]) for n in dims)
         blocks = _Blocks(dims, sizes, tuple(int(b) for b in attrs["tetherjax_block_shape"]))
         wanted = set(spec["quantities"])
+        model = spec.get("model")
     except (KeyError, TypeError, ValueError) as exc:
         raise StoreMismatchError(
             f"{path}: its attributes tetherjax_spec / tetherjax_block_shape cannot be read "
             f"({type(exc).__name__}: {exc}); it is not a usable tetherjax sweep store"
         ) from None
+    if model is not None:  # a model's quantities are all per point, in name order
+        return blocks, tuple(sorted(wanted)), ()
     lam_swept = "lam" in dims
     # The core's quantities, then an input map's own (a physical sweep's), by name.
     chosen = [q for q in QUANTITIES if q in wanted] + sorted(wanted - set(QUANTITIES))
@@ -855,6 +862,12 @@ def _write_block(arrays, blocks: _Blocks, plan, index: int, full_out, outer_out)
     return counts
 
 
+def _open_arrays(path: Path, plan) -> dict[str, Any]:
+    """The store's data variables, open for writing blocks."""
+    group = _import_zarr().open_group(str(path), mode="r+")
+    return {q: group[q] for q in plan.full_names + plan.outer_names}
+
+
 class _BlockComputer:
     """Computes blocks of one store sweep and writes each, then its marker.
 
@@ -872,10 +885,7 @@ class _BlockComputer:
         self.plan = _plan(block_axes, wanted, 1 << 62, inputs)
         self.kernel = _Kernel(self.plan, fixed, resolve_devices(devices),
                               None if inputs is None else inputs.aux)
-        self.arrays = None
-        if write:
-            group = _import_zarr().open_group(str(path), mode="r+")
-            self.arrays = {q: group[q] for q in self.plan.full_names + self.plan.outer_names}
+        self.arrays = _open_arrays(path, self.plan) if write else None
 
     @property
     def n(self) -> int:
@@ -931,12 +941,12 @@ class _BlockComputer:
             bar.update(points)
 
 
-def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None) -> tuple[_Blocks, dict]:
+def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None, engine=None) -> tuple[_Blocks, dict]:
     """Open (checking its fingerprint) or create the store; returns its blocks."""
     from .sharding import process_info
 
     index, _ = process_info()
-    spec = _spec(axes, fixed, wanted, inputs)
+    spec = _spec(axes, fixed, wanted, inputs, engine)
     fp = fingerprint(spec)
     names = tuple(axes)
     sizes = tuple(a.size for a in axes.values())
@@ -949,11 +959,15 @@ def _prepare(path: Path, axes, fixed, wanted, chunk, spacing, attrs, inputs=None
     if path.exists():
         return _Blocks(names, sizes, _open_existing(path, spec, fp)), spec
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
-    plan = _plan(axes, wanted, chunk, inputs)
     from .tiles import _dataset
 
     # The global attributes of an in-memory sweep, plus the store's own.
-    template = _dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {}, {})
+    if engine is None:
+        plan = _plan(axes, wanted, chunk, inputs)
+        template = _dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {}, {})
+    else:
+        plan = engine.plan(names, wanted)
+        template = engine.dataset(plan, {n: a[:1] for n, a in axes.items()}, fixed, spacing, attrs, {})
     store_attrs = dict(template.attrs) | {
         "tetherjax_fingerprint": fp,
         "tetherjax_spec": json.dumps(spec, sort_keys=True),
@@ -976,12 +990,14 @@ def sweep_to_store(
     devices: int | Sequence[Any] | None,
     inputs=None,
     runner=None,
+    engine=None,
 ) -> "xr.Dataset":
     """The body of ``tetherjax.sweep(..., store=PATH)`` (checked arguments): compute
     this process's unmarked blocks into the store, return it opened lazily.
     ``runner(path, blocks, axes, fixed, wanted, inputs, todo, quiet)`` computes the
     blocks ``todo`` elsewhere instead (a Dask cluster:
-    :func:`tetherjax._sweep.cluster.run_blocks`)."""
+    :func:`tetherjax._sweep.cluster.run_blocks`).  ``engine``: a model's block engine
+    (:class:`tetherjax._sweep.model_sweep.ModelEngine`) instead of the Note's."""
     import contextlib
 
     from .lock import store_lock
@@ -997,7 +1013,7 @@ def sweep_to_store(
     lock = store_lock(path, quiet) if count == 1 else contextlib.nullcontext()
     with lock:
         try:
-            _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs, runner)
+            _sweep_into(path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs, runner, engine)
         except OSError as exc:
             raise _store_write_error(path, exc) from None
     return _open_dataset(path)
@@ -1020,14 +1036,15 @@ def _store_write_error(path: Path, exc: OSError) -> OSError:
 
 
 def _sweep_into(
-    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None, runner=None
+    path: Path, axes, fixed, wanted, chunk, spacing, attrs, quiet, devices, inputs=None, runner=None,
+    engine=None,
 ) -> None:
     import sys
 
     from .sharding import process_info
 
     _import_zarr()
-    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}), inputs)
+    blocks, _ = _prepare(path, axes, fixed, wanted, chunk, spacing, dict(attrs or {}), inputs, engine)
     index, count = process_info()
     layout = _layout(path)
     _, full, outer = layout
@@ -1053,13 +1070,16 @@ def _sweep_into(
         # Each block a task elsewhere (a Dask cluster); a task first removes whatever a
         # killed one left of its block (not this process: a task of a killed earlier
         # client may still be writing it).
-        runner(path, blocks, axes, fixed, wanted, inputs, todo, quiet)
+        runner(path, blocks, axes, fixed, wanted, inputs, todo, quiet, engine)
     elif todo:
         # Whatever a killed run left of these blocks goes first: Zarr then writes
         # every chunk from nothing, never merging into a torn one.
         for i in todo:
             _discard(path, blocks, i, full, outer)
-        computer = _BlockComputer(path, blocks, axes, fixed, wanted, inputs, devices)
+        if engine is None:
+            computer = _BlockComputer(path, blocks, axes, fixed, wanted, inputs, devices)
+        else:
+            computer = engine.computer(path, blocks, axes, fixed, wanted)
         total = sum(blocks.points(i) for i in mine)
         done_points = total - sum(blocks.points(i) for i in todo)
         with _progress(total, quiet, computer.n, initial=done_points) as bar:
@@ -1080,6 +1100,7 @@ class BlockJob:
     inputs: Any
     fingerprint: str
     path: str | None = None
+    engine: Any = None  # a model's block engine (None: the Note's)
 
 
 _COMPUTERS: "dict[tuple, _BlockComputer]" = {}
@@ -1098,8 +1119,12 @@ def block_computer(job: BlockJob) -> "_BlockComputer":
     if computer is None:
         blocks = _Blocks(job.names, job.sizes, job.block)
         path = None if job.path is None else Path(job.path)
-        computer = _BlockComputer(path, blocks, job.axes, job.fixed, job.wanted, job.inputs,
-                                  devices=1, write=path is not None)
+        if job.engine is not None:
+            computer = job.engine.computer(path, blocks, job.axes, job.fixed, job.wanted,
+                                           write=path is not None)
+        else:
+            computer = _BlockComputer(path, blocks, job.axes, job.fixed, job.wanted, job.inputs,
+                                      devices=1, write=path is not None)
     _COMPUTERS[key] = computer  # most recently used last
     while len(_COMPUTERS) > 4:
         del _COMPUTERS[next(iter(_COMPUTERS))]
