@@ -75,3 +75,15 @@ def test_lazy_refuses_store_and_devices(tmp_path):
         tj.sweep(AXES, lazy=True, store=tmp_path / "s.zarr")
     with pytest.raises(ValueError, match="devices= does not apply"):
         tj.sweep(AXES, lazy=True, devices=1)
+
+
+def test_a_lazy_model_sweep_equals_the_eager_one_bit_for_bit():
+    from tetherjax.models import note
+
+    axes = {"lam": np.geomspace(1e-6, 1e-3, 23), "ea_m": np.geomspace(1.0, 1e3, 17)}
+    kw = dict(quantities=["stable", "hopf"], model=note, chunk_size=64, quiet=True)
+    eager = tj.sweep(axes, **kw)
+    lazy = tj.sweep(axes, lazy=True, **kw)
+    assert max(lazy.stable.data.numblocks) > 1
+    with dask.config.set(scheduler="threads"):
+        _same(eager, lazy.compute())

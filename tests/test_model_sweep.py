@@ -143,3 +143,30 @@ def test_dry_run_of_a_model_sweep_file_says_it_is_one(capsys):
     assert main(["sweep", str(ROOT / "sweeps" / "reel-gains.toml"), "--dry-run"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "this is a model sweep" in err[0]
+
+
+DEVICES_CHILD = """
+import pathlib, sys, numpy as np, tetherjax as tj
+from tetherjax.models import note
+axes = {"lam": np.geomspace(1e-6, 1e-3, 23), "ea_m": np.geomspace(1.0, 1e3, 17)}
+kw = dict(quantities=["stable", "hopf"], model=note, chunk_size=64, quiet=True)
+a, b = tj.sweep(axes, devices=1, **kw), tj.sweep(axes, devices=2, **kw)
+same = all(np.array_equal(a[q].values, b[q].values, equal_nan=True) for q in a.data_vars)
+root = pathlib.Path(sys.argv[1])
+for d in (1, 2):
+    tj.sweep(axes, devices=d, store=root / f"d{d}.zarr", **kw)
+files = lambda p: {str(x.relative_to(p)): x.read_bytes() for x in sorted(p.rglob("*")) if x.is_file()}
+print(same, files(root / "d1.zarr") == files(root / "d2.zarr"))
+"""
+
+
+def test_a_model_sweep_on_two_devices_is_the_one_device_sweep_bit_for_bit(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = subprocess.run([sys.executable, "-c", DEVICES_CHILD, str(tmp_path)], env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-2:] == ["True", "True"]

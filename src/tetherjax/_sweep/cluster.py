@@ -70,12 +70,11 @@ def _check_version(job: _Job) -> None:
                            "install the same version on every worker")
 
 
-def _block_problem(computer, index: int) -> str | None:
+def _block_problem(path: Path, blocks, full, outer, index: int) -> str | None:
     """Why block ``index``'s marker and chunks do not verify (None: they do)."""
     from . import integrity
     from .store import DONE
 
-    path, blocks, plan = computer.path, computer.blocks, computer.plan
     marker = path / DONE / str(index)
     if not marker.is_file():
         return "no marker"
@@ -83,7 +82,7 @@ def _block_problem(computer, index: int) -> str | None:
         data = integrity.parse_marker(marker)
     except integrity.MarkerError as exc:
         return str(exc)
-    return integrity.check_block(path, blocks, index, plan.full_names, plan.outer_names, data)
+    return integrity.check_block(path, blocks, index, full, outer, data)
 
 
 def block_task(index: int, job: _Job) -> int:
@@ -95,10 +94,10 @@ def block_task(index: int, job: _Job) -> int:
     _check_version(job)
     with BLOCK_LOCK:
         computer = block_computer(job.blocks)
-        if _block_problem(computer, index) is None:
-            return computer.blocks.points(index)
-        plan = computer.plan
-        _discard(computer.path, computer.blocks, index, plan.full_names, plan.outer_names)
+        path, blocks, plan = computer.path, computer.blocks, computer.plan
+        if _block_problem(path, blocks, plan.full_names, plan.outer_names, index) is None:
+            return blocks.points(index)
+        _discard(path, blocks, index, plan.full_names, plan.outer_names)
         hosted = computer.host(*computer.dispatch([index]))
     # Written outside the lock: with two task threads, a worker computes the next
     # block while this one is written (as a sweep in one process overlaps them).
@@ -106,13 +105,16 @@ def block_task(index: int, job: _Job) -> int:
 
 
 def verify_task(indices: list[int], job: _Job) -> dict[int, str]:
-    """A worker's task: the blocks of ``indices`` that do not verify, with why."""
+    """A worker's task: the blocks of ``indices`` that do not verify, with why (from
+    the store's own layout: no kernel is compiled for it)."""
+    from .store import _layout
+
     _check_version(job)
-    with BLOCK_LOCK:
-        computer = block_computer(job.blocks)
+    path = Path(job.blocks.path)
+    blocks, full, outer = _layout(path)
     out = {}
     for i in indices:
-        why = _block_problem(computer, i)
+        why = _block_problem(path, blocks, full, outer, i)
         if why is not None:
             out[i] = why
     return out
@@ -123,7 +125,7 @@ def run_blocks(client: Any, path: Path, blocks, axes, fixed, wanted, inputs, tod
     """Compute blocks ``todo`` of the store at ``path`` on the Dask cluster of
     ``client`` (see the module's docstring), with a progress bar over the whole store."""
     from .. import __version__
-    from .store import BlockJob, _layout, _remove_partial_writes, _spec, fingerprint
+    from .store import DONE, BlockJob, _layout, _remove_partial_writes, _spec, fingerprint
     from .tiles import _progress
 
     distributed = import_distributed()
@@ -166,10 +168,12 @@ def run_blocks(client: Any, path: Path, blocks, axes, fixed, wanted, inputs, tod
                                    f"{VERIFY_ROUNDS} rounds (block {min(bad)}): is another "
                                    "process writing this store?")
         # A worker killed mid-write leaves Zarr's temporary beside the chunk it was
-        # writing (its task was redone elsewhere): now that every task is finished,
-        # no writer of this run is active.
+        # writing, or a marker's temporary (its task was redone elsewhere): now that
+        # every task is finished, no writer of this run is active.
         _, full, outer = _layout(path)
         _remove_partial_writes(path, full + outer)
+        for tmp in (path / DONE).glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
         if not quiet:
             seconds = time.monotonic() - start
             points = total - initial

@@ -218,13 +218,18 @@ def _model_sweep(model, axes, fixed, quantities, quiet, chunk_size, spacing, att
                  store, inputs, client, lazy):
     from .model_sweep import ModelEngine, check_model_sweep, model_sweep
 
-    if devices is not None or inputs is not None or lazy:
-        raise ValueError("devices=, inputs= and lazy=True are not supported with model= yet "
-                         "(a model sweep's blocks run one at a time on one device; client= "
-                         "spreads them over a Dask cluster)")
+    if inputs is not None:
+        raise ValueError("inputs= (physical axes) does not apply to model=: a model's axes "
+                         "are its own parameters")
+    if lazy:
+        from .lazy import lazy_sweep
+
+        axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
+        return lazy_sweep(axes, fixed_values, wanted, chunk, dict(spacing or {}), attrs, devices,
+                          None, ModelEngine(model))
     if store is None:
         return model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
-                           spacing=spacing, attrs=attrs)
+                           spacing=spacing, attrs=attrs, devices=devices)
     from .store import sweep_to_store
 
     axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
@@ -236,7 +241,7 @@ def _model_sweep(model, axes, fixed, quantities, quiet, chunk_size, spacing, att
 
         runner = functools.partial(run_blocks, client)
     return sweep_to_store(store, axes, fixed_values, wanted, chunk, dict(spacing or {}), attrs,
-                          quiet, None, None, runner, ModelEngine(model))
+                          quiet, devices, None, runner, ModelEngine(model))
 
 
 def _evaluate(

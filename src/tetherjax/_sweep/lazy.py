@@ -48,8 +48,9 @@ def _block(job, index: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray
     return _block_data(computer.blocks, computer.plan, index, full_out, outer_out)
 
 
-def lazy_sweep(axes, fixed, wanted, chunk, spacing, attrs, devices, inputs) -> "xr.Dataset":
-    """The body of ``tetherjax.sweep(..., lazy=True)`` (checked arguments)."""
+def lazy_sweep(axes, fixed, wanted, chunk, spacing, attrs, devices, inputs, engine=None) -> "xr.Dataset":
+    """The body of ``tetherjax.sweep(..., lazy=True)`` (checked arguments); ``engine``:
+    a model's (:class:`tetherjax._sweep.model_sweep.ModelEngine`), else the Note's."""
     dask = _import_dask()
     import dask.array as da
 
@@ -63,14 +64,20 @@ def lazy_sweep(axes, fixed, wanted, chunk, spacing, attrs, devices, inputs) -> "
     names = tuple(axes)
     sizes = tuple(a.size for a in axes.values())
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
-    plan = _plan(axes, wanted, chunk, inputs)
-    fp = fingerprint(_spec(axes, fixed, wanted, inputs))
+    fp = fingerprint(_spec(axes, fixed, wanted, inputs, engine))
     job = BlockJob(names, sizes, blocks.block, dict(axes), dict(fixed), frozenset(wanted),
-                   inputs, fp)
-    block_plan = _plan({n: np.empty(b) for n, b in zip(names, blocks.block)}, wanted, 1 << 62, inputs)
-    full_host, outer_host = _host_arrays(block_plan)  # the dtypes, from the arrays themselves
-    dtypes = {q: a.dtype for q, a in {**full_host, **outer_host}.items()}
-    del full_host, outer_host
+                   inputs, fp, engine=engine)
+    if engine is None:
+        plan = _plan(axes, wanted, chunk, inputs)
+        block_plan = _plan({n: np.empty(b) for n, b in zip(names, blocks.block)}, wanted, 1 << 62, inputs)
+        full_host, outer_host = _host_arrays(block_plan)  # the dtypes, from the arrays themselves
+        dtypes = {q: a.dtype for q, a in {**full_host, **outer_host}.items()}
+        del full_host, outer_host
+        template = _dataset(plan, axes, fixed, spacing, attrs, {}, {})
+    else:
+        plan = engine.plan(names, wanted)
+        dtypes = plan.dtypes
+        template = engine.dataset(plan, axes, fixed, spacing, attrs, {})
 
     token = f"tetherjax-sweep-{fp[:16]}"
     job_key = dask.delayed(job, pure=True)
@@ -97,7 +104,6 @@ def lazy_sweep(axes, fixed, wanted, chunk, spacing, attrs, devices, inputs) -> "
 
         return da.block(nest(()))
 
-    template = _dataset(plan, axes, fixed, spacing, attrs, {}, {})
     other = tuple(n for n in names if n != "lam")
     for q in plan.meta:
         if q in plan.full_names:

@@ -165,7 +165,7 @@ def parse_model_sweep(path: Path, data: dict[str, Any], text: str = "", allow_im
 def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: Path,
                          quiet: bool, chunk_size: int | None,
                          allow_import: bool = False, store: Any = None,
-                         client: Any = None) -> SweepRun:  # fmt: skip
+                         client: Any = None, devices: Any = None) -> SweepRun:  # fmt: skip
     """Run a model sweep file: ``OUT_DIR/NAME.nc`` and ``OUT_DIR/NAME.png``; with
     ``store``, the results block by block into that Zarr store (resumable; on a Dask
     ``client``'s cluster if given) and the map from the store once it is complete."""
@@ -188,7 +188,7 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
     start = time.perf_counter()
     try:
         ds = sweep(axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size, spacing=spacing,
-                   attrs=attrs, model=model, store=store, client=client)  # fmt: skip
+                   attrs=attrs, model=model, store=store, client=client, devices=devices)  # fmt: skip
     except ValueError as exc:
         raise SweepFileError(f"{path}: {exc}") from None
     seconds = time.perf_counter() - start
@@ -214,11 +214,8 @@ def run_model_sweep_file(path: Path, data: dict[str, Any], text: str, out_dir: P
 def _run(path: Path, data: dict[str, Any], text: str, out_dir: Path, quiet: bool,
          chunk_size: Any, store: Any, devices: Any, allow_import: bool,
          client: Any = None) -> SweepRun:
-    if devices is not None:
-        raise SweepFileError(f"{path}: --devices is not supported for model sweeps yet "
-                             "(--scheduler spreads their blocks over a Dask cluster)")
     return run_model_sweep_file(path, data, text, out_dir, quiet, chunk_size, allow_import,
-                                store, client)
+                                store, client, devices)
 
 
 register_sweep_kind("model", SweepKind(

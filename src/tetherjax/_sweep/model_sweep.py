@@ -169,7 +169,12 @@ class ModelPlan:
 
     @property
     def meta(self) -> dict[str, tuple[str | None, str]]:
-        return {q: MODEL_QUANTITIES[q] for q in self.full_names}
+        """Units and long name of each quantity, in the Dataset's order."""
+        return {q: m for q, m in MODEL_QUANTITIES.items() if q in self.wanted}
+
+    @property
+    def dtypes(self) -> dict[str, np.dtype]:
+        return {q: np.dtype(bool if units is None else np.float64) for q, (units, _) in self.meta.items()}
 
     def axis_units(self, name: str) -> tuple[str, str]:
         return self.units[name], name
@@ -182,8 +187,12 @@ class ModelBlockComputer(_BlockComputer):
     the block.  Every model sweep goes through it (in memory, into a store, on a Dask
     cluster), so all of them give the same bits."""
 
-    def __init__(self, path, blocks: _Blocks, model: Model, axes, fixed, wanted, write: bool = True):
+    def __init__(self, path, blocks: _Blocks, model: Model, axes, fixed, wanted, write: bool = True,
+                 devices=None):
+        from .sharding import resolve_devices
+
         self.path, self.blocks, self.axes, self.fixed = path, blocks, axes, fixed
+        self.devices = resolve_devices(devices)
         self.model = model
         self.plan = ModelPlan(blocks.names, frozenset(wanted), dict(model.units))
         names = blocks.names
@@ -196,30 +205,36 @@ class ModelBlockComputer(_BlockComputer):
         self.static = dict(model=model, other=self.other, other_shape=self.other_shape,
                            inner=self.inner, m=max(1, math.prod(self.other_shape)),
                            wanted=frozenset(wanted))  # fmt: skip
-        self.fixed_j = {n: jnp.float64(v) for n, v in fixed.items()}
+        fixed_host = {n: np.float64(v) for n, v in fixed.items()}
+        self.fixed_j = [jax.device_put(fixed_host, d) for d in self.devices]
         self.arrays = _open_arrays(path, self.plan) if write else None
 
     @property
     def n(self) -> int:
-        return 1
+        """Blocks per step: one per device (each runs the same one-device program)."""
+        return len(self.devices)
 
     def dispatch(self, step: list[int]):
-        [index] = step
-        padded, _ = _block_axes(self.blocks, self.plan, self.axes, 0.0, index)
-        by_name = dict(zip(self.blocks.names, padded))
-        other = tuple(jnp.asarray(by_name[n]) for n in self.other)
-        inner = jnp.asarray(by_name[self.inner]) if self.inner else jnp.zeros(1)
-        return step, _chunk(0, other, inner, self.fixed_j, **self.static)
+        results = []
+        for index, device, fixed in zip(step, self.devices, self.fixed_j):
+            padded, _ = _block_axes(self.blocks, self.plan, self.axes, 0.0, index)
+            by_name = dict(zip(self.blocks.names, padded))
+            other = jax.device_put(tuple(by_name[n] for n in self.other), device)
+            inner = jax.device_put(by_name[self.inner] if self.inner else np.zeros(1), device)
+            results.append(_chunk(0, other, inner, fixed, **self.static))
+        return step, results
 
     def host(self, step: list[int], result):
-        host = jax.device_get(result)
         names = self.blocks.names
-        full = {}
-        for q in self.plan.full_names:
-            a = np.asarray(host[q]).reshape(self.other_shape + (self.n_inner,))
-            a = np.moveaxis(a, -1, names.index(self.inner)) if self.inner else a.reshape(self.other_shape)
-            full[q] = np.ascontiguousarray(a).reshape(-1)
-        return [(step[0], full, {})]
+        out = []
+        for index, host in zip(step, jax.device_get(result)):
+            full = {}
+            for q in self.plan.full_names:
+                a = np.asarray(host[q]).reshape(self.other_shape + (self.n_inner,))
+                a = np.moveaxis(a, -1, names.index(self.inner)) if self.inner else a.reshape(self.other_shape)
+                full[q] = np.ascontiguousarray(a).reshape(-1)
+            out.append((index, full, {}))
+        return out
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -238,8 +253,9 @@ class ModelEngine:
     def plan(self, names, wanted) -> ModelPlan:
         return ModelPlan(tuple(names), frozenset(wanted), dict(self.model.units))
 
-    def computer(self, path, blocks, axes, fixed, wanted, write: bool = True) -> ModelBlockComputer:
-        return ModelBlockComputer(path, blocks, self.model, axes, fixed, wanted, write)
+    def computer(self, path, blocks, axes, fixed, wanted, write: bool = True,
+                 devices=None) -> ModelBlockComputer:
+        return ModelBlockComputer(path, blocks, self.model, axes, fixed, wanted, write, devices)
 
     def dataset(self, plan: ModelPlan, axes, fixed, spacing, attrs, full):
         """The sweep's Dataset: coordinates with units, the quantities of ``full``
@@ -293,11 +309,13 @@ def model_sweep(
     chunk_size: int | None = None,
     spacing: Mapping[str, str] | None = None,
     attrs: Mapping[str, Any] | None = None,
+    devices=None,
 ):
     """Evaluate ``model``'s stability over the grid of 1-D ``axes`` (see
-    :func:`tetherjax.sweep` with ``model=``) in memory, a block at a time (one block in
-    flight while the previous one is copied out); returns an :class:`xarray.Dataset`
-    with ``valid``, ``stable``, ``growth_rate`` (1/time) and ``hopf`` (Δ_{n-1})."""
+    :func:`tetherjax.sweep` with ``model=``) in memory, a block per device at a time
+    (one step in flight while the previous one is copied out); returns an
+    :class:`xarray.Dataset` with ``valid``, ``stable``, ``growth_rate`` (1/time) and
+    ``hopf`` (Δ_{n-1})."""
     from .tiles import _progress
 
     axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
@@ -305,23 +323,25 @@ def model_sweep(
     names = tuple(axes)
     sizes = tuple(a.size for a in axes.values())
     blocks = _Blocks(names, sizes, block_shape(sizes, chunk))
-    computer = engine.computer(None, blocks, axes, fixed_values, wanted, write=False)
+    computer = engine.computer(None, blocks, axes, fixed_values, wanted, write=False, devices=devices)
     plan = computer.plan
-    full = {q: np.empty(sizes, bool if MODEL_QUANTITIES[q][0] is None else np.float64)
-            for q in plan.full_names}
+    full = {q: np.empty(sizes, dtype) for q, dtype in plan.dtypes.items()}
 
     def copy(pending) -> int:
-        [(i, block, _)] = computer.host(*pending)
-        data, _ = _block_data(blocks, plan, i, block, {})
-        region = blocks.region(i)
-        for q, values in data.items():
-            full[q][region] = values
-        return blocks.points(i)
+        points = 0
+        for i, block, _ in computer.host(*pending):
+            data, _ = _block_data(blocks, plan, i, block, {})
+            region = blocks.region(i)
+            for q, values in data.items():
+                full[q][region] = values
+            points += blocks.points(i)
+        return points
 
-    with _progress(math.prod(sizes), quiet, 1) as bar:
-        pending = computer.dispatch([0])  # compiles (or loads) the kernel: the bar says so
-        for i in range(1, blocks.n):
-            following = computer.dispatch([i])
+    steps = [list(range(i, min(i + computer.n, blocks.n))) for i in range(0, blocks.n, computer.n)]
+    with _progress(math.prod(sizes), quiet, computer.n) as bar:
+        pending = computer.dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
+        for step in steps[1:]:
+            following = computer.dispatch(step)
             bar.update(copy(pending))
             pending = following
         bar.update(copy(pending))

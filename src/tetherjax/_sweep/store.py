@@ -1079,7 +1079,7 @@ def _sweep_into(
         if engine is None:
             computer = _BlockComputer(path, blocks, axes, fixed, wanted, inputs, devices)
         else:
-            computer = engine.computer(path, blocks, axes, fixed, wanted)
+            computer = engine.computer(path, blocks, axes, fixed, wanted, devices=devices)
         total = sum(blocks.points(i) for i in mine)
         done_points = total - sum(blocks.points(i) for i in todo)
         with _progress(total, quiet, computer.n, initial=done_points) as bar:
@@ -1121,7 +1121,7 @@ def block_computer(job: BlockJob) -> "_BlockComputer":
         path = None if job.path is None else Path(job.path)
         if job.engine is not None:
             computer = job.engine.computer(path, blocks, job.axes, job.fixed, job.wanted,
-                                           write=path is not None)
+                                           write=path is not None, devices=1)
         else:
             computer = _BlockComputer(path, blocks, job.axes, job.fixed, job.wanted, job.inputs,
                                       devices=1, write=path is not None)
