@@ -213,3 +213,17 @@ def check_workers(client: Any, quiet: bool = True) -> int:
         print(f"tetherjax: {len(infos)} Dask worker(s) at {client.scheduler.address}"
               + (f", dashboard {link}" if link else ""), file=sys.stderr, flush=True)
     return len(infos)
+
+
+def map_in_order(client: Any, fn, calls, shared: Any) -> list[Any]:
+    """``[fn(shared, *call) for call in calls]`` as tasks on the cluster of ``client``
+    (``shared`` sent once to every worker), the results in the order of ``calls``;
+    the first failure cancels the rest and is raised."""
+    with session(client) as connected:
+        [data] = connected.scatter([shared], broadcast=True, hash=False)
+        futures = [connected.submit(fn, data, *call, pure=False) for call in calls]
+        try:
+            return [f.result() for f in futures]
+        except BaseException:
+            connected.cancel(futures)
+            raise

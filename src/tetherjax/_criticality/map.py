@@ -110,6 +110,11 @@ def _rows(p: Params, x: str, xv: np.ndarray, y: str, rows: np.ndarray) -> Critic
     return jax.device_get(on_lambda_boundary(q))
 
 
+def _rows_task(shared, rows: np.ndarray) -> Criticality:
+    """A worker's task: :func:`_rows` with the map's shared ``(p, x, xv, y)``."""
+    return _rows(*shared, rows)
+
+
 def _row_blocks(yv: np.ndarray, nx: int) -> list[np.ndarray]:
     """The y axis cut into blocks of the same number of rows (the last padded with its
     last value): every block is one program of one shape, so a point's result does not
@@ -129,15 +134,9 @@ def _map_values(p: Params, x: str, xv: np.ndarray, y: str, yv: np.ndarray, clien
     if client is None:
         parts = [_rows(p, x, xv, y, rows) for rows in blocks]
     else:
-        from .._cluster.client import session
+        from .._cluster.client import map_in_order
 
-        with session(client) as connected:
-            futures = [connected.submit(_rows, p, x, xv, y, rows, pure=False) for rows in blocks]
-            try:
-                parts = [f.result() for f in futures]
-            except BaseException:
-                connected.cancel(futures)
-                raise
+        parts = map_in_order(client, _rows_task, [(rows,) for rows in blocks], (p, x, xv, y))
     joined = jax.tree.map(lambda *a: np.concatenate([np.asarray(b) for b in a], axis=0), *parts)
     return jax.tree.map(lambda a: a[: yv.size], joined)
 

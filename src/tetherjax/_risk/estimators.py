@@ -255,17 +255,10 @@ def estimate(problem: Problem, key, shift, n: int, chunk_size: int = DEFAULT_CHU
 
 def _segments_on_cluster(client, problem, key, shift, n, firsts, chunk_size, keep):
     """The segments' sums computed by a Dask cluster's workers, in segment order."""
-    from .._cluster.client import session
+    from .._cluster.client import map_in_order
 
-    with session(client) as connected:
-        [shared] = connected.scatter([(problem, key, np.asarray(shift))], broadcast=True, hash=False)
-        futures = [connected.submit(_segment_task, shared, n, f, chunk_size,
-                                    keep if f == 0 else 0, pure=False) for f in firsts]
-        try:
-            return [f.result() for f in futures]
-        except BaseException:
-            connected.cancel(futures)
-            raise
+    calls = [(n, f, chunk_size, keep if f == 0 else 0) for f in firsts]
+    return map_in_order(client, _segment_task, calls, (problem, key, np.asarray(shift)))
 
 
 def _segment_task(shared, n, first, chunk_size, keep):

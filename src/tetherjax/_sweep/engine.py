@@ -186,15 +186,9 @@ def sweep(
     if store is not None:
         from .store import sweep_to_store
 
-        runner = None
-        if client is not None:  # each block a task on the cluster (store.py knows nothing of it)
-            import functools
-
-            from .cluster import run_blocks
-
-            runner = functools.partial(run_blocks, client)
         return sweep_to_store(
-            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices, bound, runner
+            store, axes, fixed_values, wanted, chunk, spacing, attrs, quiet, devices, bound,
+            _cluster_runner(client),
         )
     from .sharding import process_info
 
@@ -221,27 +215,31 @@ def _model_sweep(model, axes, fixed, quantities, quiet, chunk_size, spacing, att
     if inputs is not None:
         raise ValueError("inputs= (physical axes) does not apply to model=: a model's axes "
                          "are its own parameters")
+    if store is None and not lazy:
+        return model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
+                           spacing=spacing, attrs=attrs, devices=devices)
+    axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
     if lazy:
         from .lazy import lazy_sweep
 
-        axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
         return lazy_sweep(axes, fixed_values, wanted, chunk, dict(spacing or {}), attrs, devices,
                           None, ModelEngine(model))
-    if store is None:
-        return model_sweep(model, axes, fixed, quantities, quiet=quiet, chunk_size=chunk_size,
-                           spacing=spacing, attrs=attrs, devices=devices)
     from .store import sweep_to_store
 
-    axes, fixed_values, wanted, chunk = check_model_sweep(model, axes, fixed, quantities, chunk_size)
-    runner = None
-    if client is not None:
-        import functools
-
-        from .cluster import run_blocks
-
-        runner = functools.partial(run_blocks, client)
     return sweep_to_store(store, axes, fixed_values, wanted, chunk, dict(spacing or {}), attrs,
-                          quiet, devices, None, runner, ModelEngine(model))
+                          quiet, devices, None, _cluster_runner(client), ModelEngine(model))
+
+
+def _cluster_runner(client):
+    """What computes a store's blocks on a Dask cluster (None without a client: the
+    store sweeps them in this process; store.py knows nothing of Dask)."""
+    if client is None:
+        return None
+    import functools
+
+    from .cluster import run_blocks
+
+    return functools.partial(run_blocks, client)
 
 
 def _evaluate(

@@ -327,9 +327,9 @@ def model_sweep(
     plan = computer.plan
     full = {q: np.empty(sizes, dtype) for q, dtype in plan.dtypes.items()}
 
-    def copy(pending) -> int:
+    def copy(step, result) -> int:
         points = 0
-        for i, block, _ in computer.host(*pending):
+        for i, block, _ in computer.host(step, result):
             data, _ = _block_data(blocks, plan, i, block, {})
             region = blocks.region(i)
             for q, values in data.items():
@@ -337,12 +337,6 @@ def model_sweep(
             points += blocks.points(i)
         return points
 
-    steps = [list(range(i, min(i + computer.n, blocks.n))) for i in range(0, blocks.n, computer.n)]
     with _progress(math.prod(sizes), quiet, computer.n) as bar:
-        pending = computer.dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
-        for step in steps[1:]:
-            following = computer.dispatch(step)
-            bar.update(copy(pending))
-            pending = following
-        bar.update(copy(pending))
+        computer.run(list(range(blocks.n)), bar, consume=copy)
     return engine.dataset(plan, axes, fixed_values, spacing, attrs, full)

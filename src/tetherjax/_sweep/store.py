@@ -923,20 +923,22 @@ class _BlockComputer:
             n += self.blocks.points(i)
         return n
 
-    def run(self, todo: list[int], bar=None) -> None:
-        """Compute and write blocks ``todo``, one step in flight while the previous
-        one is written (JAX dispatches asynchronously)."""
+    def run(self, todo: list[int], bar=None, consume=None) -> None:
+        """Compute blocks ``todo`` and hand each step to ``consume(step, result)``
+        (returns its points; default: :meth:`write`), one step in flight while the
+        previous one is consumed (JAX dispatches asynchronously)."""
+        consume = consume or self.write
         steps = [todo[i : i + self.n] for i in range(0, len(todo), self.n)]
         if not steps:
             return
         pending = self.dispatch(steps[0])  # compiles (or loads) the kernel: the bar says so
         for step in steps[1:]:
             following = self.dispatch(step)
-            points = self.write(*pending)
+            points = consume(*pending)
             if bar is not None:
                 bar.update(points)
             pending = following
-        points = self.write(*pending)
+        points = consume(*pending)
         if bar is not None:
             bar.update(points)
 
