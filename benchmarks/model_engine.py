@@ -4,6 +4,7 @@ number of states (issue 22).
 
     python benchmarks/model_engine.py [N]             (default N = 100000)
     python benchmarks/model_engine.py --compile       compile time against n
+    python benchmarks/model_engine.py --throughput [N] points/s against n (default 10^6)
 
 Generic = tetherjax.models.note_newton: the Note's equations alone (Newton steady
 state from a perturbed guess, autodiff Jacobian, Samuelson-Berkowitz characteristic
@@ -12,8 +13,15 @@ tetherjax.models.note (closed-form steady state); fast = tj.Params & co.  Each k
 is compiled first, then timed (best of 3, block_until_ready).  Timings on a shared
 machine are noisy; the ratios matter.
 
---compile: for the Note's equations (n = 4), the reel (5) and the bead tether at
-n = 2, 3 segments (8, 12 states), each kernel's first call on 1000 points in a fresh
+--throughput: points per second of is_stable, growth_rate and eigenvalues for the
+Note (declared structure on N points and Newton alone on N/10, against the fast path
+on the same points), the reel (5 states, N points) and the bead tether at 2, 3, 4, 8,
+16 segments (8-64 states; N/(40k²) points, at least 200), each against numpy.linalg.eigvals on the same stacked Jacobians (ours
+includes the steady state and the Jacobian; numpy's does not), with the method used.
+Written to benchmarks/results/model_throughput.csv with the load average.
+
+--compile: for the Note's equations (n = 4, declared and Newton), the reel (5) and the
+bead tether at 2, 3, 4, 16 segments (8-64 states), each kernel's first call on 1000 points in a fresh
 process with the compilation cache off (first call minus a second call: the compile
 and trace time), each under a time limit (--limit, default 300 s).  Written to
 benchmarks/results/model_compile.csv with the load average.
@@ -21,6 +29,7 @@ benchmarks/results/model_compile.csv with the load average.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -33,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import tetherjax as tj  # noqa: E402
 from domain import random_params  # noqa: E402
-from tetherjax.models import note, note_newton  # noqa: E402
+from tetherjax.models import beads, note, note_newton, reel  # noqa: E402
 
 
 def best(fn, *args, repeat=3):
@@ -44,6 +53,83 @@ def best(fn, *args, repeat=3):
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t)
     return min(times)
+
+
+def random_model_params(m: tj.Model, n: int, seed: int = 0):
+    """n points of ``m`` with λ and EA/m spread over two decades around the defaults
+    (the other parameters at theirs)."""
+    rng = np.random.default_rng(seed)
+    return m.params(lam=jnp.asarray(m.defaults["lam"] * 10 ** rng.uniform(-1, 1, n)),
+                    ea_m=jnp.asarray(m.defaults["ea_m"] * 10 ** rng.uniform(-1, 1, n)))  # fmt: skip
+
+
+def numpy_eigvals_rate(m: tj.Model, q) -> float:
+    """Points per second of numpy.linalg.eigvals on the stacked Jacobians (the
+    Jacobians computed beforehand, not counted)."""
+    jac = np.asarray(m.jacobian(q))
+    jac = jac[np.isfinite(jac).all((-1, -2))]
+    t = time.perf_counter()
+    np.linalg.eigvals(jac)
+    return len(jac) / (time.perf_counter() - t)
+
+
+def method(m: tj.Model, kernel: str) -> str:
+    from tetherjax._spectrum.polynomial import BERKOWITZ_N, POLYNOMIAL_N
+
+    if kernel in m.kernels:
+        return "declared (fast path)"
+    if m.n_states > POLYNOMIAL_N:
+        return "LAPACK geev"
+    poly = "Berkowitz" if m.n_states <= BERKOWITZ_N else "Berkowitz rolled"
+    return f"{poly} + " + ("Routh" if kernel == "is_stable" else "Aberth")
+
+
+def throughput(n: int) -> None:
+    """The table of issue 22.2: points per second of the generic kernels against the
+    fast path (the Note) and against numpy.linalg.eigvals (every model), in one run."""
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"throughput, {jax.devices()[0].platform}, load average {load} at the start")
+    print(f"{'model':<12} {'n':>3} {'points':>8} {'kernel':<12} {'points/s':>10} {'vs fast':>8} "
+          f"{'vs numpy':>9}  method")
+    p = random_params(np.random.default_rng(0), n)
+    fields = {f: jnp.asarray(getattr(p, f)) for f in tj.FIELDS}
+    fast = {"is_stable": tj.is_stable, "growth_rate": tj.growth_rate, "eigenvalues": tj.eigenvalues,
+            "equilibrium": tj.equilibrium}  # fmt: skip
+    rows = []
+
+    def emit(*r):
+        rows.append(r)
+        vs_fast = f"{r[5]:>7.2f}x" if np.isfinite(r[5]) else f"{'':>8}"
+        print(f"{r[0]:<12} {r[1]:>3} {r[2]:>8} {r[3]:<12} {r[4]:>10.3g} {vs_fast} {r[6]:>8.2f}x  {r[7]}",
+              flush=True)
+
+    for m, count in ((note, n), (note_newton, max(200, n // 10))):
+        sub = jax.tree.map(lambda v: v[:count], p)
+        q = m.params(**{f: v[:count] for f, v in fields.items()})
+        rate_np = numpy_eigvals_rate(m, q)
+        for kernel in ("equilibrium", "is_stable", "growth_rate", "eigenvalues"):
+            t = best(getattr(m, kernel), q)
+            tf = best(fast[kernel], sub)
+            emit(m.name, m.n_states, count, kernel, count / t, tf / t, (count / t) / rate_np,
+                 method(m, kernel) if kernel != "equilibrium" else
+                 ("declared closed form" if m.closed_form else "trust-region Newton"))  # fmt: skip
+    sizes = [(reel, n)] + [(beads(k), max(200, n // (40 * k * k))) for k in (2, 3, 4, 8, 16)]
+    for m, count in sizes:
+        q = random_model_params(m, count)
+        rate_np = numpy_eigvals_rate(m, q)
+        for kernel in ("is_stable", "growth_rate", "eigenvalues"):
+            t = best(getattr(m, kernel), q)
+            emit(m.name, m.n_states, count, kernel, count / t, float("nan"), (count / t) / rate_np,
+                 method(m, kernel))
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"load average {load} at the end; 'vs fast' = the fast path's time / ours (1 = as fast), "
+          f"'vs numpy' = our points/s / numpy.linalg.eigvals' on the same Jacobians")
+    out = Path(__file__).resolve().parent / "results" / "model_throughput.csv"
+    with open(out, "w") as f:
+        f.write("model,n,points,kernel,points_per_s,fast_time_over_ours,ours_over_numpy,method,load_average\n")
+        for r in rows:
+            f.write(",".join(str(x) for x in r) + f",{load}\n")
+    print(f"wrote {out}")
 
 
 def main(n: int) -> None:
@@ -95,8 +181,8 @@ def main(n: int) -> None:
 
 
 KERNELS = ("equilibrium", "is_stable", "growth_rate", "eigenvalues", "find_boundary", "criticality")
-MODELS = {"note": "tj.models.note", "reel": "tj.models.reel", "beads(2)": "tj.models.beads(2)",
-          "beads(3)": "tj.models.beads(3)"}
+MODELS = {"note": "tj.models.note", "note_newton": "tj.models.note_newton", "reel": "tj.models.reel",
+          **{f"beads({k})": f"tj.models.beads({k})" for k in (2, 3, 4, 16)}}
 
 
 def compile_child(model_expr: str, kernel: str) -> None:
@@ -160,5 +246,7 @@ if __name__ == "__main__":
     elif sys.argv[1:2] == ["--compile"]:
         limit = float(sys.argv[sys.argv.index("--limit") + 1]) if "--limit" in sys.argv else 300.0
         compile_table(limit)
+    elif sys.argv[1:2] == ["--throughput"]:
+        throughput(int(sys.argv[2]) if len(sys.argv) > 2 else 1_000_000)
     else:
         main(int(sys.argv[1]) if len(sys.argv) > 1 else 100_000)

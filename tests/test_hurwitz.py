@@ -3,7 +3,7 @@
 
 Evidence: numpy.poly / LAPACK eigenvalues for the characteristic polynomial and the
 roots; the Liénard-Chipart classification against the signs of the real parts of the
-known roots of random polynomials of orders 2-8, disagreement allowed only inside a
+known roots of random polynomials of orders 2-16, disagreement allowed only inside a
 stated round-off band; the roots' custom JVP against central finite differences.
 """
 
@@ -24,7 +24,7 @@ from .domain import random_params
 from tetherjax._spectrum.roots import polynomial_roots
 from tetherjax._stability.hurwitz import hurwitz_determinants, is_hurwitz, boundary_tests
 
-ORDERS = range(2, 9)
+ORDERS = (*range(2, 9), 12, 16)
 
 BAND = 1e-8
 """Round-off band of the classification: a polynomial whose closest root to the
@@ -82,9 +82,9 @@ def exact_polynomial(a: np.ndarray, digits: int = 50) -> list:
         return c
 
 
-@pytest.mark.parametrize("n, count", [(3, 20), (5, 20), (8, 10), (12, 4)])
+@pytest.mark.parametrize("n, count", [(3, 20), (5, 20), (8, 10), (12, 4), (16, 2)])
 def test_polynomial_against_mpmath(n, count):
-    """The default polynomial (Berkowitz for n <= 8, Hessenberg + La Budde beyond)
+    """The default polynomial (Berkowitz, written out for n <= 6 and rolled beyond)
     against 50 digits, normwise in the root scale ρ."""
     rng = np.random.default_rng(5 + n)
     a = rng.normal(size=(count, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(count, 1, 1))
@@ -112,6 +112,19 @@ def test_polynomial_keeps_small_coefficients_of_lightly_damped_jacobians():
         assert max(rel) < 1e-9, (i, rel)
 
 
+@pytest.mark.parametrize("n", [2, 4, 6])
+def test_rolled_berkowitz_equals_the_written_out_one(n):
+    """The rolled loops sum the same terms as the straight-line algorithm."""
+    from tetherjax._spectrum.polynomial import berkowitz, berkowitz_rolled
+
+    rng = np.random.default_rng(40 + n)
+    a = jnp.asarray(rng.normal(size=(50, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(50, 1, 1)))
+    full = np.asarray(jax.vmap(berkowitz)(a))
+    rolled = np.asarray(jax.vmap(berkowitz_rolled)(a))
+    scale = np.abs(np.linalg.eigvals(np.asarray(a))).max(-1)[:, None] ** np.arange(n + 1)
+    assert np.max(np.abs(full - rolled) / scale) < 1e-14
+
+
 def test_la_budde_on_hessenberg_keeps_the_spectrum():
     rng = np.random.default_rng(1)
     a = jnp.asarray(rng.normal(size=(8, 8)))
@@ -132,7 +145,7 @@ def test_hurwitz_classification_against_roots(n):
     got = np.asarray(is_hurwitz(jnp.asarray(coeffs)))
     wrong = got != stable
     assert not np.any(wrong & (margin > BAND)), margin[wrong].max()
-    assert stable.sum() > 100 and (~stable).sum() > 100  # both classes well represented
+    assert stable.sum() > 50 and (~stable).sum() > 100  # both classes represented (n = 16: 57 stable)
 
 
 @pytest.mark.slow

@@ -72,12 +72,35 @@ def test_generic_eigenvalues_match_fast_path(points):
 
 
 def test_generic_stability_matches_fast_path_outside_round_off(points):
-    stable = np.asarray(note.is_stable(as_model(note, points)))
+    q = as_model(note_newton, points)
+    stable = np.asarray(note_newton.is_stable(q))
     ref = np.asarray(tj.is_stable(points))
     growth = np.asarray(tj.growth_rate(points))
     radius = np.abs(np.asarray(tj.eigenvalues(points))).max(-1)
-    clear = np.abs(growth) > 1e-9 * radius
+    # Where Newton found the steady state (it may give up near the domain's edge,
+    # test_newton_steady_state_matches_closed_form; the verdict is False there).
+    valid = np.asarray(note_newton.equilibrium(q).valid)
+    assert valid.sum() > 0.98 * np.isfinite(growth).sum()
+    clear = (np.abs(growth) > 1e-9 * radius) & valid
     assert np.array_equal(stable[clear], ref[clear])
+
+
+def test_the_note_declares_the_fast_path(points):
+    """tj.models.note runs the fast path's kernels (the same bits)."""
+    q = as_model(note, points)
+    np.testing.assert_array_equal(np.asarray(note.is_stable(q)), np.asarray(tj.is_stable(points)))
+    np.testing.assert_array_equal(np.asarray(note.growth_rate(q)), np.asarray(tj.growth_rate(points)))
+    ref = np.asarray(tj.eigenvalues(points))
+    got = np.asarray(note.eigenvalues(q))
+    np.testing.assert_array_equal(np.sort_complex(got), np.sort_complex(ref))
+    fin = np.isfinite(got).all(-1)
+    assert np.all(np.diff(got[fin].real, axis=-1) <= 0)  # the generic order
+
+
+def test_declared_kernels_are_checked():
+    with pytest.raises(ValueError, match="unknown kernel"):
+        tj.Model("m", lambda t, x, p: -x, {"a": 1.0}, equilibrium=lambda p: jnp.zeros(1),
+                 kernels={"stable": lambda p: True})  # fmt: skip
 
 
 @pytest.mark.slow

@@ -125,8 +125,9 @@ def _solve(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> Mod
 
     scan = _count_crossings(sample, lo, hi, samples)
     one = bracket_ok & ~scan.bad_input & ~scan.no_steady_state & (scan.count == 1)
-    _, _, _, hopf_a, fold_a = _at(model, p, name, scan.a)
-    _, _, _, hopf_b, fold_b = _at(model, p, name, scan.b)
+    # Both ends of the cell in one evaluation (one copy of the pipeline to compile).
+    _, _, _, hopf_ab, fold_ab = _at(model, p, name, jnp.stack([scan.a, scan.b]))
+    hopf_a, hopf_b, fold_a, fold_b = hopf_ab[0], hopf_ab[1], fold_ab[0], fold_ab[1]
     fold = _changes_sign(fold_a, fold_b)
     hopf = _changes_sign(hopf_a, hopf_b)
     kind = jnp.where(fold, BoundaryKind.FOLD, jnp.where(hopf, BoundaryKind.HOPF, BoundaryKind.NONE))

@@ -73,6 +73,14 @@ class Model:
         check: optional ``check(values: dict[str, float])`` raising ParameterError for
             coupled conditions on scalar parameters (e.g. the Note's existence domain).
         description: one line for documentation and Dataset attributes.
+        kernels: ``{"is_stable" | "growth_rate" | "eigenvalues": p -> array}``, batch
+            kernels in closed form that replace the generic ones (declared
+            structure: the Note's model declares the fast path's).  They serve the
+            model's own methods; boundaries, criticality and sweeps run the generic
+            kernels (whose bits do not depend on the batch's shape).  Each must take a
+            :class:`ModelParams` of any shape and keep the generic conventions:
+            False or NaN where the point is not valid, eigenvalues by decreasing real
+            part (a conjugate pair: Im > 0 first).
 
     Examples:
         >>> import jax.numpy as jnp
@@ -104,6 +112,7 @@ class Model:
         linear: Sequence[str] = (),
         check: Callable[[dict[str, float]], None] | None = None,
         description: str = "",
+        kernels: Mapping[str, Callable[[ModelParams], jax.Array]] | None = None,
     ) -> None:
         if not callable(vector_field):
             raise TypeError("vector_field must be a callable f(t, x, p)")
@@ -124,6 +133,10 @@ class Model:
         self.linear = tuple(linear)
         self.check = check
         self.description = description
+        self.kernels = dict(kernels or {})
+        unknown_kernels = set(self.kernels) - set(KERNELS)
+        if unknown_kernels:
+            raise ValueError(f"kernels names unknown kernel(s) {sorted(unknown_kernels)}; declare any of {KERNELS}")
         for group, label in ((self.units, "units"), (self.ranges, "ranges")):
             extra = set(group) - set(self.names)
             if extra:
@@ -208,19 +221,29 @@ class Model:
         return model_polynomial(self, p)
 
     def eigenvalues(self, p: ModelParams) -> jax.Array:
-        """Eigenvalues of the Jacobian (..., n), by polynomial roots (every backend)."""
+        """Eigenvalues of the Jacobian (..., n) by decreasing real part: the roots of
+        the characteristic polynomial up to 12 states, LAPACK's beyond (or the
+        declared kernel)."""
+        if "eigenvalues" in self.kernels:
+            return self.kernels["eigenvalues"](p)
         from .._spectrum.roots import model_eigenvalues
 
         return model_eigenvalues(self, p)
 
     def growth_rate(self, p: ModelParams) -> jax.Array:
         """Largest real part of the eigenvalues (1/time); NaN where invalid."""
+        if "growth_rate" in self.kernels:
+            return self.kernels["growth_rate"](p)
         from .._spectrum.roots import model_growth_rate
 
         return model_growth_rate(self, p)
 
     def is_stable(self, p: ModelParams) -> jax.Array:
-        """Exact asymptotic stability by the Liénard-Chipart conditions (no eigenvalues)."""
+        """Asymptotic stability: the Routh-Hurwitz test of the characteristic
+        polynomial up to 12 states (exact, no eigenvalues), the sign of the largest
+        real part of LAPACK's eigenvalues beyond (or the declared kernel)."""
+        if "is_stable" in self.kernels:
+            return self.kernels["is_stable"](p)
         from .._stability.hurwitz import model_is_stable
 
         return model_is_stable(self, p)
@@ -254,6 +277,10 @@ class Model:
         from .._criticality.model import criticality
 
         return criticality(self, p, name, lo, hi, **kw)
+
+
+KERNELS = ("is_stable", "growth_rate", "eigenvalues")
+"""The batch kernels a model may declare in closed form (``Model(kernels=...)``)."""
 
 
 def _state_only(result: Any) -> jax.Array:

@@ -4,7 +4,9 @@ the CPU: see :mod:`tetherjax._numerics.linear_solve`).
 
 The eigenvalues are the roots of the characteristic polynomial
 (:func:`~tetherjax._spectrum.polynomial.characteristic_polynomial`, Aberth's
-iteration in :mod:`~tetherjax._spectrum.roots`), the engine's own spectrum; each
+iteration in :mod:`~tetherjax._spectrum.roots`), the engine's own spectrum, up to
+n = :data:`~tetherjax._spectrum.polynomial.POLYNOMIAL_N`; beyond, LAPACK's eigenvalues
+(one ``geev`` call, the only one of its program: :mod:`tetherjax._spectrum.matrix`); each
 eigenvector is then found by inverse iteration (Wilkinson): with M = A − λ I = Pᵀ L U
 from one LU factorisation (a pivot that vanishes is replaced by ε‖A‖, which only
 scales the solution), two solves M x = b give the right eigenvector and two solves
@@ -22,7 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from .._numerics.linear_solve import lu_factor, lu_solve
-from .polynomial import characteristic_polynomial
+from .polynomial import POLYNOMIAL_N, characteristic_polynomial
 from .roots import aberth_roots
 
 INVERSE_STEPS = 2
@@ -54,7 +56,10 @@ def _pair(a: jax.Array, lam: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def _eig_one(a: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    w = aberth_roots(characteristic_polynomial(a))
+    if a.shape[-1] > POLYNOMIAL_N:  # the polynomial's roots are too far off there
+        w = jnp.linalg.eigvals(a)
+    else:
+        w = aberth_roots(characteristic_polynomial(a))
     v, u = jax.vmap(lambda lam: _pair(a, lam))(w)  # (n, n) each: one vector per row
     dot = jnp.sum(u * v, axis=-1)
     u = u / jnp.where(dot != 0, dot, 1.0 + 0j)[:, None]

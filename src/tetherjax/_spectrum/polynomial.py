@@ -1,8 +1,9 @@
 """Characteristic polynomial det(s I - A) of a general real n x n matrix, computed
-stably.  For n <= 8 (the default, :func:`berkowitz`): the Samuelson-Berkowitz
-algorithm, division-free, whose terms are products along closed walks of A (small
-coefficients from small entries keep their relative accuracy).  Beyond, and on
-request: a diagonal balancing by powers of two (Parlett & Reinsch), a Householder
+stably.  By default, for every n: the Samuelson-Berkowitz algorithm, division-free,
+whose terms are products along closed walks of A (small coefficients from small
+entries keep their relative accuracy), written out for n <= 6 (:func:`berkowitz`) and
+with rolled loops beyond (:func:`berkowitz_rolled`, a program of fixed size).  On
+request (``method="la_budde"``): a diagonal balancing by powers of two (Parlett & Reinsch), a Householder
 reduction to upper Hessenberg form H (orthogonal, so backward stable), and La Budde's
 recurrence on H (Rehman & Ipsen, "La Budde's method for computing characteristic
 polynomials", 2011):
@@ -12,7 +13,7 @@ polynomials", 2011):
 
 β_i = h_{i,i-1}, c_n the characteristic polynomial.  Unlike Faddeev-LeVerrier (whose
 error grows with the norm of matrix powers) its error is bounded by the Hessenberg
-entries.  n is static (unrolled); the engine targets n <= 8 but nothing here limits n.
+entries.
 
 The coefficients are backward stable (those of a matrix within a few ulps of A, entrywise
 in the balanced form); what that means for repeated roots is in
@@ -131,6 +132,40 @@ def berkowitz(a: jax.Array) -> jax.Array:
     return jnp.stack(c)
 
 
+def berkowitz_rolled(a: jax.Array) -> jax.Array:
+    """:func:`berkowitz` with its loops rolled: ``fori_loop`` over the leading blocks
+    k and over the powers j, every vector padded to n and masked to the block (≈ n⁴
+    multiply-adds instead of n⁴/4, but a program whose size does not grow with n:
+    it compiles in ~0.4 s for any n, against 3.4 s unrolled at n = 8 and 10 s for the
+    Hessenberg-La Budde path at n = 12).  The same sums, in the same order of terms
+    within each product, so it keeps Berkowitz's accuracy."""
+    n = a.shape[-1]
+    idx = jnp.arange(n)
+    degree = jnp.arange(n + 1)
+    first = jnp.zeros(n + 1, a.dtype).at[0].set(1.0).at[1].set(-a[0, 0])
+
+    def block(k, c):
+        inside = idx < k
+        row = jnp.where(inside, a[k], 0.0)
+        ak = jnp.where(inside[:, None] & inside[None, :], a, 0.0)
+        toeplitz = jnp.zeros(n + 1, a.dtype).at[0].set(1.0).at[1].set(-a[k, k])
+
+        def power(j, carry):  # toeplitz[j + 2] = -R_k A_k^j C_k
+            t, v = carry
+            return t.at[j + 2].set(jnp.where(j < k, -(row @ v), 0.0)), ak @ v
+
+        toeplitz, _ = jax.lax.fori_loop(0, n - 1, power, (toeplitz, jnp.where(inside, a[:, k], 0.0)))
+
+        def shift(m, carry):  # new_i = Σ_m toeplitz_m c_{i-m}
+            acc, shifted = carry
+            return acc + toeplitz[m] * shifted, jnp.concatenate([jnp.zeros(1, a.dtype), shifted[:-1]])
+
+        new = jax.lax.fori_loop(0, n + 1, shift, (jnp.zeros_like(c), c))[0]
+        return jnp.where(degree <= k + 1, new, 0.0)
+
+    return jax.lax.fori_loop(1, n, block, first)
+
+
 def _dot(x: list[jax.Array], y: list[jax.Array]) -> jax.Array:
     out = x[0] * y[0]
     for u, w in zip(x[1:], y[1:]):
@@ -139,9 +174,9 @@ def _dot(x: list[jax.Array], y: list[jax.Array]) -> jax.Array:
 
 
 METHODS = ("berkowitz", "la_budde")
-BERKOWITZ_N = 8
-"""Largest n whose default polynomial is Berkowitz's (unrolled: its program grows
-like n⁴); beyond it La Budde's recurrence on the Hessenberg form."""
+BERKOWITZ_N = 6
+"""Largest n whose default polynomial is Berkowitz's written out (its program grows
+like n⁴); beyond it the same algorithm rolled (:func:`berkowitz_rolled`)."""
 DEFAULT_METHOD = "berkowitz"
 """The engine's polynomial: Samuelson-Berkowitz for n <= :data:`BERKOWITZ_N` (as
 accurate as the sums of principal minors by LU it replaced — both sum closed walks of
@@ -149,10 +184,16 @@ A — at a fraction of their compile time: 0.9 s against 15 s for n = 4, 12 s ag
 31 s for n = 8, 50 matrices, loaded 2 cores); La Budde's recurrence on request."""
 
 
+POLYNOMIAL_N = 12
+"""Largest number of states whose spectrum and stability the engine takes from the
+characteristic polynomial; beyond, from the Jacobian's eigenvalues by LAPACK
+(:mod:`tetherjax._spectrum.matrix`, which says why)."""
+
+
 def _polynomial(m: jax.Array, method: str = DEFAULT_METHOD) -> jax.Array:
     n = m.shape[-1]
-    if method == "berkowitz" and n <= BERKOWITZ_N:
-        return berkowitz(m)
+    if method == "berkowitz":
+        return berkowitz(m) if n <= BERKOWITZ_N else berkowitz_rolled(m)
     return la_budde(hessenberg(balance(m)))
 
 

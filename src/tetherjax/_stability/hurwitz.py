@@ -2,8 +2,10 @@
 determinants and the Liénard-Chipart conditions, and the boundary test functions.
 
 For the monic P(s) = sⁿ + a₁ sⁿ⁻¹ + ... + a_n the Hurwitz matrix is H_ij = a_{2j-i}
-(1-based, a₀ = 1, a_k = 0 outside 0..n), Δ_k its leading principal minors.  By
-Liénard and Chipart, all roots have negative real parts iff
+(1-based, a₀ = 1, a_k = 0 outside 0..n), Δ_k its leading principal minors.  All roots
+have negative real parts iff Δ_1, ..., Δ_n > 0 (Hurwitz), iff every entry of the first
+column of Routh's array, r_k = Δ_k/Δ_{k-1}, is positive (:func:`is_hurwitz`, O(n²)
+elementwise); by Liénard and Chipart it suffices that
 
     a_k > 0 for every k,   and   Δ_{n-1} > 0, Δ_{n-3} > 0, Δ_{n-5} > 0, ...
 
@@ -15,10 +17,11 @@ These are the two test functions; the Note's Δ3 (``tetherjax.boundary_function`
 Δ_{n-1} for n = 4.
 
 All tests here take the polynomial scaled to roots of order one
-(:func:`~tetherjax._spectrum.polynomial.scaled`), which changes no sign.  The
-determinants are evaluated by LU with partial pivoting of the (tiny) Hurwitz matrices;
-near a zero of a Δ_k the sign is decided to round-off, see tests/test_hurwitz.py for
-the band measured against eigenvalues on random polynomials of orders 2-8.
+(:func:`~tetherjax._spectrum.polynomial.scaled`), which changes no sign.  The test
+functions' determinants are evaluated by LU with partial pivoting of the Hurwitz
+matrix; near a zero of a Δ_k the sign is decided to round-off, see
+tests/test_hurwitz.py for the band measured against eigenvalues on random
+polynomials of orders 2-16.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ from .._numerics.linear_solve import det
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
-from .._spectrum.polynomial import polynomial_point, scaled
+from .._spectrum.matrix import eigenvalue_tests, jacobian_eigenvalues_point
+from .._spectrum.polynomial import POLYNOMIAL_N, polynomial_point, scaled
 
 KINDS = ("hopf", "fold")
 
@@ -74,17 +78,57 @@ def delta_n_minus_1(coeffs: jax.Array) -> jax.Array:
     return jnp.vectorize(one, signature="(k)->()")(coeffs)
 
 
+ROUTH_UNROLLED_N = 12
+"""Up to this degree the Routh array is written out (straight-line code); beyond, its
+rows are a ``fori_loop`` (the program's size no longer grows with n)."""
+
+
+def _routh_row(prev: jax.Array, cur: jax.Array) -> jax.Array:
+    lead = cur[..., :1]
+    nxt = (lead * prev[..., 1:] - prev[..., :1] * cur[..., 1:]) / lead
+    return jnp.concatenate([nxt, jnp.zeros_like(lead)], axis=-1)
+
+
+def routh_column(coeffs: jax.Array) -> jax.Array:
+    """The first column r_0 .. r_n of the Routh array of the monic polynomial
+    (..., n + 1), highest first, elementwise over the batch: r_0 = 1, r_1 = a_1 and
+    r_k = Δ_k / Δ_{k-1} (the Hurwitz determinants' ratios, so Δ_k = r_1 ⋯ r_k).
+    Rows: R_0 = (a_0, a_2, ...), R_1 = (a_1, a_3, ...),
+    R_{k+1, j} = (R_{k,0} R_{k-1,j+1} - R_{k-1,0} R_{k,j+1}) / R_{k,0}  (Routh 1877:
+    Gaussian elimination of the Hurwitz matrix without row exchanges, O(n²)).  A zero
+    r_k gives inf or NaN in the later entries: such a polynomial is not stable."""
+    n = coeffs.shape[-1] - 1
+    w = n // 2 + 2
+    pad = jnp.zeros(coeffs.shape[:-1] + (2 * w - (n + 1),), coeffs.dtype)
+    full = jnp.concatenate([coeffs, pad], axis=-1)
+    prev, cur = full[..., 0::2], full[..., 1::2]
+    if n <= ROUTH_UNROLLED_N:
+        column = [prev[..., 0], cur[..., 0]]
+        for _ in range(2, n + 1):
+            prev, cur = cur, _routh_row(prev, cur)
+            column.append(cur[..., 0])
+        return jnp.stack(column, axis=-1)
+
+    def row(k, carry):
+        prev, cur, column = carry
+        nxt = _routh_row(prev, cur)
+        return cur, nxt, column.at[..., k].set(nxt[..., 0])
+
+    column = jnp.zeros_like(coeffs).at[..., 0].set(prev[..., 0]).at[..., 1].set(cur[..., 0])
+    return jax.lax.fori_loop(2, n + 1, row, (prev, cur, column))[2]
+
+
 def is_hurwitz(coeffs: jax.Array) -> jax.Array:
-    """Liénard-Chipart: True where every root of the monic polynomial (..., n + 1)
-    has a negative real part.  False on NaN."""
+    """Routh-Hurwitz: True where every root of the monic polynomial (..., n + 1) has
+    a negative real part, i.e. every entry of the first column of the Routh array of
+    the scaled polynomial is positive (equivalently Δ_1, ..., Δ_n > 0; Liénard and
+    Chipart's subset is implied).  False on NaN.  Elementwise over the batch, O(n²)
+    per polynomial; measured against the signs of the real parts of known roots on
+    random polynomials of orders 2-16 it misclassifies none outside the coefficients'
+    own round-off band (tests/test_hurwitz.py), fewer than the LU determinants it
+    replaced."""
     b, _ = scaled(coeffs)
-    n = b.shape[-1] - 1
-    positive = jnp.all(b[..., 1:] > 0, axis=-1)
-    deltas = hurwitz_determinants(b)
-    # Δ_{n-1}, Δ_{n-3}, ... (Δ_k is deltas[..., k - 1]); Δ_n = a_n Δ_{n-1} adds nothing.
-    odd = [k for k in range(n - 1, 0, -2)]
-    minors = jnp.all(deltas[..., [k - 1 for k in odd]] > 0, axis=-1) if odd else True
-    return positive & minors
+    return jnp.all(routh_column(b)[..., 1:] > 0, axis=-1)
 
 
 def boundary_tests(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -94,7 +138,13 @@ def boundary_tests(coeffs: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def model_point(model: Model, p: ModelParams):
-    """(coefficients, valid, stable, hopf test, fold test) at ONE parameter point."""
+    """(coefficients, valid, stable, hopf test, fold test) at ONE parameter point.
+    Past POLYNOMIAL_N states: (eigenvalues, valid, and the tests of
+    :func:`~tetherjax._spectrum.matrix.eigenvalue_tests`)."""
+    if model.n_states > POLYNOMIAL_N:
+        w, ok = jacobian_eigenvalues_point(model, p)
+        stable, hopf, fold = eigenvalue_tests(w)
+        return w, ok, ok & stable, jnp.where(ok, hopf, jnp.nan), jnp.where(ok, fold, jnp.nan)
     coeffs, ok = polynomial_point(model, p)
     hopf, fold = boundary_tests(coeffs)
     stable = ok & is_hurwitz(coeffs)

@@ -27,7 +27,7 @@ from .._model.parameters import ModelParams, pointwise
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
-from .._spectrum.polynomial import polynomial_point
+from .._spectrum.polynomial import POLYNOMIAL_N, polynomial_point
 from .._spectrum.roots import eigenvalues_point
 from .._stability.hurwitz import is_hurwitz, model_point
 from .store import _block_axes, _block_data, _BlockComputer, _Blocks, _open_arrays, block_shape
@@ -101,7 +101,20 @@ def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, i
         values[inner] = jnp.broadcast_to(inner_axis[None, :], shape)
     p = ModelParams(model, values)
     out = {}
-    hoist = inner is not None and inner in model.linear
+    hoist = inner is not None and inner in model.linear and model.n_states <= POLYNOMIAL_N
+    if model.n_states > POLYNOMIAL_N:
+        # One LAPACK call per point gives every quantity (two independent batched
+        # geev calls in one program can deadlock: _spectrum/matrix.py).
+        def one(q):
+            w, ok, stable, hopf, _ = model_point(model, q)
+            return ok, stable, hopf, jnp.max(w.real)
+
+        ok, stable, hopf, growth = pointwise(one, p)
+        out["valid"] = ok
+        for name, value in (("stable", stable), ("hopf", hopf), ("growth_rate", growth)):
+            if name in wanted:
+                out[name] = value
+        return out
     if hoist:
         base = model.defaults[inner]
         p0 = ModelParams(model, {n: (v[:, 0] if n != inner else jnp.full((m,), base)) for n, v in values.items()})

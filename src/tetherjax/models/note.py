@@ -5,7 +5,11 @@ vector_field`` and the steady state ``tetherjax._equilibrium.steady_state.equili
 (Eqs. (10)-(13), (25)); the parameters, units, ranges and scalar check are those of
 :class:`tetherjax.Params`.  The model declares that λ enters the characteristic
 polynomial linearly (only k_zx of Eq. (16) holds λ, and linearly), which the model
-sweep uses to hoist everything else out of a λ axis.
+sweep uses to hoist everything else out of a λ axis, and it declares the fast path's
+stability, growth-rate and eigenvalue kernels as its structure
+(:mod:`tetherjax._stability.routh_hurwitz`, :mod:`tetherjax._spectrum.quartic`), so
+``tj.models.note.is_stable(q)`` runs the fast path's fused kernel.  ``note_newton`` declares nothing: the same equations through the
+generic engine alone.
 """
 
 from __future__ import annotations
@@ -13,6 +17,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .._equilibrium.steady_state import equilibrium as _steady_state
+from .._spectrum import quartic as _quartic
+from .._spectrum.matrix import ordered
+from .._stability import routh_hurwitz as _routh_hurwitz
 from .._model.dynamics import vector_field as _vector_field
 from .._model.model import Model, ModelParams
 from .._model.params import _RANGES, FIELDS, PAPER, UNITS, Params, check_physical
@@ -55,6 +62,22 @@ def hanging_guess(p: ModelParams):
     return jnp.stack([1.001 * down, 0.99 * trail, zero, zero])
 
 
+def is_stable(p: ModelParams):
+    """The fast path's exact Routh-Hurwitz verdict (``tetherjax.is_stable``)."""
+    return _routh_hurwitz.is_stable(as_params(p))
+
+
+def growth_rate(p: ModelParams):
+    """The fast path's growth rate (``tetherjax.growth_rate``), 1/s."""
+    return _quartic.growth_rate(as_params(p))
+
+
+def eigenvalues(p: ModelParams):
+    """The fast path's eigenvalues (``tetherjax.eigenvalues``) in the generic order:
+    by decreasing real part, a conjugate pair with Im > 0 first."""
+    return ordered(_quartic.eigenvalues(as_params(p)))
+
+
 _COMMON = dict(
     units=UNITS, ranges=_RANGES, state_names=STATE_NAMES,
 )  # fmt: skip
@@ -67,9 +90,11 @@ note = Model(
     linear=("lam",),
     check=check_physical,
     description="Onoda & Watanabe's tethered subsatellite, Eqs. (1)-(8)",
+    kernels={"is_stable": is_stable, "growth_rate": growth_rate, "eigenvalues": eigenvalues},
     **_COMMON,
 )
-"""The Note's model: closed-form steady state, λ declared linear."""
+"""The Note's model: closed-form steady state, spectrum kernels (the fast path's,
+declared), λ declared linear."""
 
 note_newton = Model(
     "note-newton",
