@@ -1,18 +1,19 @@
 """Steady state of a :class:`~tetherjax.Model`: its closed form where the model gives
-one, otherwise a damped Newton iteration from the model's initial guess, with
+one, otherwise a trust-region (dogleg) Newton iteration from the model's initial guess, with
 gradients by the implicit function theorem and a per-point validity flag.
 
 The solve runs in scaled coordinates x = s ⊙ z, s_i = |x0_i| (or max_j |x0_j| where
 x0_i = 0), and on residual rows scaled by the size of their linear terms at the
 guess, so that one relative tolerance fits states whose components carry different
 units (metres beside metres per second).  Newton's step is affine invariant; the
-scaling sets the stopping test and the norm of the step-halving (Armijo) test.
+scaling sets the stopping test and the norm of the trust region.
 
 Why not optimistix here: the iteration is a ``lax.while_loop`` of one Jacobian, one LU
-and one residual per step, which compiles in about half the time of
-``optimistix.root_find`` with Dogleg and runs 2.5-2.8x faster on the bead tether
-(beads(2), 8 states: compile 3.2 s against 6.3 s; 2 000 points, 5.9e4 against
-2.1e4 steady states per second; the same states to 6e-15 and the same gradients).
+and one residual per step, which compiles faster than ``optimistix.root_find`` with
+Dogleg and runs faster on the bead tether (beads(2), 8 states: compile 4.3 s against
+6.3 s; 2 000 points, 3.2e4 against 2.1e4 steady states per second), and on the
+Note's equations at 5 000 random points of the domain it gives up at 27 points where
+Dogleg gave up at 34, and returns no other root of the equations.
 
 A point is valid only if every parameter is finite and in its range and one
 further Newton step at the answer, δ = J⁻¹ f(x_s), is finite
@@ -233,8 +234,8 @@ def equilibrium_point(model: Model, p: ModelParams) -> ModelEquilibrium:
 def equilibrium(model: Model, p: ModelParams) -> ModelEquilibrium:
     """Steady state f(0, x_s, p) = 0 of ``model`` at every point of ``p``.
 
-    Closed form where the model declares ``equilibrium=``; otherwise a damped Newton
-    iteration (:func:`_iterate`) whose derivative is the implicit function theorem's,
+    Closed form where the model declares ``equilibrium=``; otherwise a trust-region
+    Newton iteration (:func:`_iterate`) whose derivative is the implicit function theorem's,
     dx_s/dp = -J⁻¹ ∂f/∂p (:func:`_root`: the iterations are never differentiated).
 
     Returns:

@@ -184,10 +184,16 @@ def eigenvalues_point(model: Model, p: ModelParams) -> tuple[jax.Array, jax.Arra
     if model.n_states > POLYNOMIAL_N:
         return jacobian_eigenvalues_point(model, p)
     coeffs, ok = polynomial_point(model, p)
+    return roots_where_valid(coeffs, ok), ok
+
+
+def roots_where_valid(coeffs: jax.Array, ok: jax.Array) -> jax.Array:
+    """:func:`polynomial_roots` of ONE point's coefficients where ``ok``, NaN elsewhere
+    (the iteration runs on a harmless stand-in there, for NaN-free derivatives)."""
     n = coeffs.shape[-1] - 1
     stand_in = jnp.zeros(n + 1).at[0].set(1.0).at[-1].set(1.0)  # sⁿ + 1, simple roots
     roots = polynomial_roots(jnp.where(ok, coeffs, stand_in))
-    return jnp.where(ok, roots, jnp.nan + 0j), ok
+    return jnp.where(ok, roots, jnp.nan + 0j)
 
 
 @functools.partial(jax.jit, static_argnums=0)

@@ -28,7 +28,7 @@ from .._model.parameters import ModelParams, pointwise
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
 from .._spectrum.polynomial import POLYNOMIAL_N, polynomial_point
-from .._spectrum.roots import eigenvalues_point
+from .._spectrum.roots import eigenvalues_point, roots_where_valid
 from .._stability.hurwitz import is_hurwitz, model_point
 from .store import _block_axes, _block_data, _BlockComputer, _Blocks, _open_arrays, block_shape
 
@@ -102,19 +102,6 @@ def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, i
     p = ModelParams(model, values)
     out = {}
     hoist = inner is not None and inner in model.linear and model.n_states <= POLYNOMIAL_N
-    if model.n_states > POLYNOMIAL_N:
-        # One LAPACK call per point gives every quantity (two independent batched
-        # geev calls in one program can deadlock: _spectrum/matrix.py).
-        def one(q):
-            w, ok, stable, hopf, _ = model_point(model, q)
-            return ok, stable, hopf, jnp.max(w.real)
-
-        ok, stable, hopf, growth = pointwise(one, p)
-        out["valid"] = ok
-        for name, value in (("stable", stable), ("hopf", hopf), ("growth_rate", growth)):
-            if name in wanted:
-                out[name] = value
-        return out
     if hoist:
         base = model.defaults[inner]
         p0 = ModelParams(model, {n: (v[:, 0] if n != inner else jnp.full((m,), base)) for n, v in values.items()})
@@ -138,20 +125,23 @@ def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, i
             from .._stability.hurwitz import boundary_tests  # noqa: PLC0415
 
             out["hopf"] = jnp.where(valid, boundary_tests(coeffs)[0], jnp.nan)
+        if "growth_rate" in wanted:
+            out["growth_rate"] = pointwise(lambda q: jnp.max(eigenvalues_point(model, q)[0].real), p)
     else:
-
+        # The growth rate from model_point's own polynomial (or, past POLYNOMIAL_N, its
+        # LAPACK eigenvalues: one geev per program, see _spectrum/matrix.py).
         def one(q):
-            _, ok, stable, hopf, _ = model_point(model, q)
-            return ok, stable, hopf
+            first, ok, stable, hopf, _ = model_point(model, q)
+            if "growth_rate" not in wanted:
+                return ok, stable, hopf, None
+            w = first if model.n_states > POLYNOMIAL_N else roots_where_valid(first, ok)
+            return ok, stable, hopf, jnp.max(w.real)
 
-        ok, stable, hopf = pointwise(one, p)
+        ok, stable, hopf, growth = pointwise(one, p)
         out["valid"] = ok
-        if "stable" in wanted:
-            out["stable"] = stable
-        if "hopf" in wanted:
-            out["hopf"] = hopf
-    if "growth_rate" in wanted:
-        out["growth_rate"] = pointwise(lambda q: jnp.max(eigenvalues_point(model, q)[0].real), p)
+        for name, value in (("stable", stable), ("hopf", hopf), ("growth_rate", growth)):
+            if name in wanted:
+                out[name] = value
     return out
 
 
