@@ -343,6 +343,22 @@ def test_lambda_gradient_matches_closed_form():
 
 
 @pytest.mark.slow
+def test_lambda_boundary_second_derivative_is_the_closed_forms():
+    """In λ the value is differentiated by the implicit function theorem, which
+    re-attaches itself: its second derivative equals that of the closed form."""
+    p = tj.Params.paper(ea_m=40.0, rho_cds_m=3e-9)
+
+    def solved(ea_m):
+        return tj.find_boundary(p.replace(ea_m=ea_m), "lam", 0.0, 1e-3).value
+
+    def exact(ea_m):
+        return tj.lambda_crit(p.replace(ea_m=ea_m))
+
+    for order in (jax.grad, lambda f: jax.grad(jax.grad(f))):
+        np.testing.assert_allclose(float(order(solved)(40.0)), float(order(exact)(40.0)), rtol=1e-9)
+
+
+@pytest.mark.slow
 def test_failed_points_do_not_poison_the_gradient_of_shared_parameters():
     """A batch over λ with one point that has no crossing: masking it off (double
     where, on the input and the output) leaves d(sum of the others)/d(shared scalar) finite and equal to the sum

@@ -237,6 +237,7 @@ def test_risk_on_the_cluster_is_the_in_process_run_bit_for_bit(client, method):
     assert np.array_equal(there.histogram, here.histogram)
 
 
+@pytest.mark.slow  # compiles the criticality map in the test and in each worker: ~80 s
 def test_criticality_map_on_the_cluster_is_the_in_process_map_bit_for_bit(client, monkeypatch):
     import jax
     import jax.numpy as jnp

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._numerics.tiles import map_tiles
 from .._model.masking import nan_unless
 from .._model.parameters import ModelParams, pointwise
 
@@ -115,6 +116,14 @@ def _changes_sign(fa: jax.Array, fb: jax.Array) -> jax.Array:
 
 
 def _solve(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> ModelBoundary:
+    """Stages 1 and 2 on broadcast inputs, tile by tile
+    (:func:`~tetherjax._numerics.tiles.map_tiles`: each tile's Newton steady states and
+    root solves stop when its own points are done; the same bits)."""
+    return map_tiles(lambda q, a, b: _solve_points(model, name, q, a, b, samples), p, lo, hi)
+
+
+def _solve_points(model: Model, name: str, p: ModelParams, lo, hi, samples: int) -> ModelBoundary:
+    """Stages 1 and 2 on one tile."""
     bracket_ok = jnp.isfinite(lo) & jnp.isfinite(hi) & (lo < hi)
     lo = jnp.where(bracket_ok, lo, 1.0)
     hi = jnp.where(bracket_ok, hi, 2.0)

@@ -28,9 +28,10 @@ of the batch:
    itself to the root, so second derivatives (``jax.hessian``) follow as well; they
    are correct but slow to compile (about a minute on a loaded 2-core machine).
 
-In λ none of this is needed: Δ3 is a quadratic in λ, the stable λ form one interval
-whose ends are known in closed form, and :func:`find_boundary` counts the ends inside
-[lo, hi] exactly (same flags, the value differentiated as the closed form it is).
+In λ stages 1 and 2 are not needed: Δ3 is a quadratic in λ, the stable λ form one
+interval whose ends are known in closed form, and :func:`find_boundary` counts the ends
+inside [lo, hi] exactly (same flags); the value is a root of Δ3, differentiated by
+stage 3 like the others (equal to differentiating the closed form, in half the time).
 
 The grid is the limit of what the count can see: two crossings inside one grid cell
 cancel, so a fold of the boundary narrower than a cell reads as NO_CROSSING (or, beside
@@ -52,6 +53,7 @@ import numpy as np
 from .._equilibrium.steady_state import inputs_valid, lam_in_range
 from .._model.masking import nan_unless
 from .._numerics.fusion import materialised
+from .._numerics.tiles import map_tiles
 from .._model.params import FIELDS, UNITS, Params, ParameterError, check_physical
 from .._spectrum.quartic import dimensionless_polynomial
 from .._stability.routh_hurwitz import (
@@ -216,17 +218,32 @@ def _sample(p: Params, index: jax.Array, y: jax.Array) -> _Sample:
     return _Sample(stable_in_lambda(form, q.lam) & inputs_ok, form.valid, inputs_ok)
 
 
-def _grid_point(lo: jax.Array, hi: jax.Array, geometric: jax.Array, k, n: int) -> jax.Array:
-    """The k-th of n sample points of [lo, hi], k = 0 and n - 1 giving lo and hi
-    exactly; geometric spacing where ``geometric`` (then 0 < lo < hi)."""
-    t = jnp.asarray(k, dtype=jnp.float64) / float(n - 1)
-    uniform = lo + (hi - lo) * t
+class _Grid(NamedTuple):
+    """The sampling grid of [lo, hi] (:func:`grid`), its logarithms computed once."""
+
+    lo: jax.Array
+    hi: jax.Array
+    geometric: jax.Array  # geometric spacing (then 0 < lo < hi)
+    log_lo: jax.Array
+    log_span: jax.Array  # ln hi - ln lo
+
+
+def grid(lo: jax.Array, hi: jax.Array, geometric: jax.Array) -> _Grid:
+    """The :class:`_Grid` of [lo, hi], geometric where ``geometric``."""
     safe_lo = jnp.where(geometric, lo, 1.0)
     safe_hi = jnp.where(geometric, hi, 1.0)
     log_lo = jnp.log(safe_lo)
-    spaced = jnp.exp(log_lo + (jnp.log(safe_hi) - log_lo) * t)
-    y = jnp.where(geometric, spaced, uniform)
-    return jnp.where(k == 0, lo, jnp.where(k == n - 1, hi, y))
+    return _Grid(lo, hi, geometric, log_lo, jnp.log(safe_hi) - log_lo)
+
+
+def _grid_point(g: _Grid, k, n: int) -> jax.Array:
+    """The k-th of n sample points of [lo, hi], k = 0 and n - 1 giving lo and hi
+    exactly; geometric spacing where ``g.geometric``."""
+    t = jnp.asarray(k, dtype=jnp.float64) / float(n - 1)
+    uniform = g.lo + (g.hi - g.lo) * t
+    spaced = jnp.exp(g.log_lo + g.log_span * t)
+    y = jnp.where(g.geometric, spaced, uniform)
+    return jnp.where(k == 0, g.lo, jnp.where(k == n - 1, g.hi, y))
 
 
 class _Scan(NamedTuple):
@@ -245,7 +262,7 @@ def _count_crossings(sample, lo, hi, samples: int) -> _Scan:
     and find the grid cell of the first change.  A ``fori_loop`` over the grid keeps
     the memory at a few arrays of the batch shape, whatever ``samples`` is.  Shared
     by the Note's fast path and the generic engine (``_boundary/model_search.py``)."""
-    geometric = (lo > 0) & (hi > 10.0 * lo)
+    g = grid(lo, hi, (lo > 0) & (hi > 10.0 * lo))
     false = jnp.zeros(lo.shape, dtype=bool)
     state = _Scan(
         y=lo, stable=false, count=jnp.zeros(lo.shape, jnp.int32), a=lo, b=hi,
@@ -253,7 +270,7 @@ def _count_crossings(sample, lo, hi, samples: int) -> _Scan:
     )  # fmt: skip
 
     def body(k, st: _Scan) -> _Scan:
-        y = _grid_point(lo, hi, geometric, k, samples)
+        y = _grid_point(g, k, samples)
         s = sample(y)
         change = (k > 0) & (s.stable != st.stable)
         first = change & (st.count == 0)
@@ -345,14 +362,16 @@ def _chandrupatla(fun, a, b, fa, fb, active) -> tuple[jax.Array, jax.Array]:
 
 def _partials(p: Params) -> jax.Array:
     """∂Δ3/∂θ for every field θ (in ``FIELDS`` order) at every point of the
-    broadcast ``p``: one forward-mode JVP, vmapped over the seven unit tangents.
-    Shape ``(7,) + p.shape``."""
-    n = len(FIELDS)
-    eye = jnp.eye(n, dtype=jnp.float64).reshape((n, n) + (1,) * len(p.shape))
-    basis = Params.tree_unflatten(
-        None, [jnp.broadcast_to(eye[:, i], (n,) + p.shape) for i in range(n)]
-    )
-    return jax.vmap(lambda t: jax.jvp(boundary_function, (p,), (t,))[1])(basis)
+    broadcast ``p``: the gradient of the scalar Δ3 of one point, vmapped over the
+    points (half the time of seven batched forward-mode tangents: the reverse pass of
+    one point is one fusion over the batch).  Shape ``(7,) + p.shape``."""
+    flat = [jnp.reshape(v, (-1,)) for v in p.tree_flatten()[0]]
+
+    def delta3_of(*leaves):
+        return boundary_function(Params.tree_unflatten(None, list(leaves)))
+
+    grads = jax.vmap(jax.grad(delta3_of, argnums=tuple(range(len(FIELDS)))))(*flat)
+    return jnp.stack([jnp.reshape(g, p.shape) for g in grads])
 
 
 @jax.custom_jvp
@@ -401,7 +420,14 @@ def _broadcast_inputs(p: Params, lo, hi) -> tuple[Params, jax.Array, jax.Array]:
 
 
 def _solve(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
-    """Stages 1 and 2 on broadcast inputs, without derivatives."""
+    """Stages 1 and 2 on broadcast inputs, without derivatives, tile by tile
+    (:func:`~tetherjax._numerics.tiles.map_tiles`: the loops' arrays stay in cache and
+    each tile's solve stops when its own points are done; the same bits)."""
+    return map_tiles(lambda q, a, b: _solve_points(q, index, a, b, samples), p, lo, hi)
+
+
+def _solve_points(p: Params, index: jax.Array, lo, hi, samples: int) -> Boundary:
+    """Stages 1 and 2 on one tile of broadcast inputs."""
     bracket_ok = jnp.isfinite(lo) & jnp.isfinite(hi) & (lo < hi)
     # A broken bracket is sampled on [1, 2] instead, so that nothing below sees
     # inf or a reversed interval; its flag is INVALID_INPUT whatever it finds.
@@ -473,16 +499,6 @@ def _lambda_solve(p: Params, lo: jax.Array, hi: jax.Array) -> Boundary:
     )
 
 
-def _lambda_boundary(p: Params, lo: jax.Array, hi: jax.Array) -> Boundary:
-    """:func:`_lambda_solve` with its value differentiable: the closed form is
-    differentiated as it stands (any order, every field), NaN derivatives where the
-    value is NaN, in every field and in lo and hi."""
-    raw = _lambda_solve(p, lo, hi)
-    ok = raw.flag == BoundaryFlag.OK
-    safe = jax.lax.stop_gradient(jnp.where(ok, raw.value, 0.0))
-    return raw._replace(value=nan_unless(ok, jnp.where(ok, raw.value, safe), p, lo, hi))
-
-
 def boundary_flag(bracket_ok: jax.Array, scan: Any, converged: jax.Array) -> jax.Array:
     """The int32 :class:`BoundaryFlag` of a boundary solve, the first failure that
     applies: a bad bracket or input, no steady state on the sampling grid, no change of
@@ -501,7 +517,7 @@ def boundary_flag(bracket_ok: jax.Array, scan: Any, converged: jax.Array) -> jax
 # attached by a small separately compiled function.
 _solve_jit = jax.jit(_solve, static_argnames=("samples",))
 _implicit_root_jit = jax.jit(_implicit_root)
-_lambda_boundary_jit = jax.jit(_lambda_boundary)
+_lambda_solve_jit = jax.jit(_lambda_solve)
 
 
 def find_boundary(
@@ -564,11 +580,15 @@ def find_boundary(
     if samples < 2:
         raise ValueError(f"samples = {samples} must be at least 2")
     p, lo, hi = _broadcast_inputs(p, lo, hi)
-    if name == "lam":
-        return _lambda_boundary_jit(p, lo, hi)
     lo_in, hi_in = jnp.where(jnp.isfinite(lo), lo, 0.0), jnp.where(jnp.isfinite(hi), hi, 0.0)
     fixed, lo, hi = jax.lax.stop_gradient((p, lo, hi))
-    raw = _solve_jit(fixed, index, lo, hi, samples=samples)
+    if name == "lam":
+        raw = _lambda_solve_jit(fixed, lo, hi)
+    else:
+        raw = _solve_jit(fixed, index, lo, hi, samples=samples)
+    # In λ too the derivative is the implicit function theorem's on Δ3: a value with
+    # flag OK is a root of Δ3 (_lambda_solve), and the rule's partials cost half of
+    # differentiating the closed form in reverse mode.
     value = _implicit_root_jit(index, raw.value, p)
     # lo and hi do not move a root inside the bracket (zero derivative), but a NaN
     # answer (no crossing, a reversed bracket) has NaN derivatives in them too.
@@ -582,7 +602,7 @@ def _first_bad_sample(p: Params, name: str, lo: float, hi: float, samples: int) 
     geometric = lo > 0 and hi > 10 * lo
     values = p.as_dict()
     for k in range(samples):
-        y = float(_grid_point(jnp.float64(lo), jnp.float64(hi), jnp.bool_(geometric), k, samples))
+        y = float(_grid_point(grid(jnp.float64(lo), jnp.float64(hi), jnp.bool_(geometric)), k, samples))
         try:
             check_physical({**{f: float(v) for f, v in values.items()}, name: y})
         except ParameterError as exc:
@@ -838,7 +858,13 @@ def design_search(
 
 
 def _design_search(fixed: Params, index, start, steps: int, rtol: float) -> Boundary:
-    """Newton iterations of :func:`design_search` on broadcast inputs, no derivatives."""
+    """Newton iterations of :func:`design_search` on broadcast inputs, no derivatives,
+    tile by tile (:func:`~tetherjax._numerics.tiles.map_tiles`)."""
+    return map_tiles(lambda q, y: _design_points(q, index, y, steps, rtol), fixed, start)
+
+
+def _design_points(fixed: Params, index, start, steps: int, rtol: float) -> Boundary:
+    """:func:`_design_search` on one tile."""
     s0 = _sample(fixed, index, start)
     log_scale = (start > 0) & (index != _OMEGA_EARTH)
     scale = jnp.maximum(jnp.abs(start), 1e-300)

@@ -241,4 +241,5 @@ def equilibrium(model: Model, p: ModelParams) -> ModelEquilibrium:
     Returns:
         :class:`ModelEquilibrium` ``(state, valid)``, state of shape ``p.shape + (n,)``.
     """
-    return pointwise(functools.partial(equilibrium_point, model), p)
+    # A closed form has no loop to tile (pointwise).
+    return pointwise(functools.partial(equilibrium_point, model), p, loops=model.closed_form is None)
