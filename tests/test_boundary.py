@@ -598,6 +598,19 @@ def test_gradient_of_a_nan_boundary_is_nan(mode, lo, hi, why):
 
 
 @pytest.mark.parametrize("mode", ["grad", "jacfwd", "jacrev"])
+@pytest.mark.parametrize("lo, hi, why", [(3e-5, 1e-3, "no crossing"), (1e-3, 0.0, "reversed bracket")])
+def test_gradient_of_a_nan_lambda_boundary_is_nan(mode, lo, hi, why):
+    """In λ (closed-form value, implicit-function-theorem derivative) as in the other
+    fields: a NaN answer has NaN derivatives in every field and in lo and hi."""
+    p = tj.Params.paper()  # λ* = 2.2e-5 1/m: no crossing in [3e-5, 1e-3]
+    assert bool(jnp.isnan(tj.find_boundary(p, "lam", lo, hi).value)), why
+    transform = getattr(jax, mode)
+    assert _all_nan(transform(lambda q: tj.find_boundary(q, "lam", lo, hi).value)(p)), why
+    g_lo, g_hi = transform(lambda a, b: tj.find_boundary(p, "lam", a, b).value, (0, 1))(lo, hi)
+    assert _all_nan((g_lo, g_hi)), why
+
+
+@pytest.mark.parametrize("mode", ["grad", "jacfwd", "jacrev"])
 def test_gradient_of_lambda_crit_at_an_invalid_point_is_nan(mode):
     p = tj.Params.paper(ea_m=jnp.asarray(0.3))  # below 3 ω² l0: no steady state
     assert bool(jnp.isnan(tj.lambda_crit(p)))
