@@ -14,8 +14,8 @@ from tests.domain import random_params
 
 
 def _same(a, b) -> bool:
-    a, b = np.asarray(a), np.asarray(b)
-    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+    """Bit for bit, NaN where NaN, the same shape."""
+    return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
 
 
 def test_map_tiles_pads_cuts_and_keeps_the_shape():
@@ -76,3 +76,20 @@ def test_a_models_answer_does_not_depend_on_where_the_point_sits(monkeypatch):
     assert np.isfinite(g).mean() > 0.9
     np.testing.assert_allclose(g_shuffled, g, rtol=1e-9, atol=1e-12 * np.nanmax(np.abs(g)))
     assert np.array_equal(np.asarray(stable(q))[order], np.asarray(stable(shuffled)))
+
+
+def test_a_growth_rate_that_does_not_exist_is_nan_in_a_tiled_batch():
+    """Invalid points (NaN, non-physical EA/m) in a batch of more than one tile: NaN
+    growth rates and eigenvalues, False verdicts, never ±inf (XLA:CPU's max reduction
+    inside the tiles' loop drops NaN: it read -inf before the reduction was guarded)."""
+    from tetherjax import _numerics
+    from tetherjax.models import note_newton
+
+    ea = jnp.full(_numerics.tiles.TILE + 100, 50.0).at[0].set(jnp.nan).at[1].set(-3.0).at[-1].set(jnp.nan)
+    q = note_newton.params(ea_m=ea).broadcast()
+    growth = np.asarray(note_newton.growth_rate(q))
+    bad = np.array([0, 1, len(ea) - 1])
+    assert np.isnan(growth[bad]).all(), growth[bad]
+    assert np.isfinite(np.delete(growth, bad)).all()
+    assert np.isnan(np.asarray(note_newton.eigenvalues(q))[bad]).all()
+    assert not np.asarray(note_newton.is_stable(q))[bad].any()

@@ -196,6 +196,13 @@ def roots_where_valid(coeffs: jax.Array, ok: jax.Array) -> jax.Array:
     return jnp.where(ok, roots, jnp.nan + 0j)
 
 
+def largest_real_part(w: jax.Array) -> jax.Array:
+    """max Re λ over the eigenvalues ``w`` (..., n) (1/time); NaN where any of them is
+    NaN.  The guard is not redundant: XLA:CPU's vectorised max reduction may drop a NaN
+    (measured: -inf for invalid points inside the tiles' loop of ``pointwise``)."""
+    return jnp.where(jnp.any(jnp.isnan(w.real), axis=-1), jnp.nan, jnp.max(w.real, axis=-1))
+
+
 @functools.partial(jax.jit, static_argnums=0)
 def model_eigenvalues(model: Model, p: ModelParams) -> jax.Array:
     """Eigenvalues of the Jacobian of ``model`` at its steady state, ``p.shape + (n,)``
@@ -206,4 +213,4 @@ def model_eigenvalues(model: Model, p: ModelParams) -> jax.Array:
 @functools.partial(jax.jit, static_argnums=0)
 def model_growth_rate(model: Model, p: ModelParams) -> jax.Array:
     """max Re s over the eigenvalues (1/time): positive means a growing mode."""
-    return pointwise(lambda q: jnp.max(eigenvalues_point(model, q)[0].real), p)
+    return pointwise(lambda q: largest_real_part(eigenvalues_point(model, q)[0]), p)
