@@ -186,6 +186,10 @@ def main() -> None:
                 f"{row['max_rel_err_vs_closed_form']:>14.2e}",
                 flush=True,
             )
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"load average at the end of the run: {load}")
+    for row in rows:
+        row["load_average"] = load
     out = Path(__file__).parent / "results" / "boundary.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as handle:

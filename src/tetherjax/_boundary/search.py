@@ -599,10 +599,10 @@ def find_boundary(
 def _first_bad_sample(p: Params, name: str, lo: float, hi: float, samples: int) -> str:
     """For an error message: the ParameterError of the first sample of the bracket at
     which the scalar parameters have no steady state."""
-    geometric = lo > 0 and hi > 10 * lo
+    g = grid(jnp.float64(lo), jnp.float64(hi), jnp.bool_(lo > 0 and hi > 10 * lo))
     values = p.as_dict()
     for k in range(samples):
-        y = float(_grid_point(grid(jnp.float64(lo), jnp.float64(hi), jnp.bool_(geometric)), k, samples))
+        y = float(_grid_point(g, k, samples))
         try:
             check_physical({**{f: float(v) for f, v in values.items()}, name: y})
         except ParameterError as exc:

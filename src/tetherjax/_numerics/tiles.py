@@ -4,8 +4,16 @@ XLA:CPU runs a ``lax.while_loop`` over whole arrays: every iteration reads and w
 its carried arrays in memory, and the loop runs until the batch's slowest point is
 done.  An elementwise kernel with loops inside (a bracketed root solve, a grid count)
 is faster run over tiles of a few thousand points, one after the other: each tile's
-carried arrays stay in cache, and each tile stops when its own points are done.  The
-answer at a point does not change (the kernels are elementwise: tested bit for bit).
+carried arrays stay in cache, and each tile stops when its own points are done.
+
+For the Note's elementwise kernels (the boundary solve) the answer at a point is the
+same bits tiled or not (tested).  Through XLA's batched small matrix products (a
+model's Newton step) a point's last bits depend on its position in the batch, tiled or
+not (tested to round-off, verdicts exact).
+
+Why not ``lax.map(f, xs, batch_size=)``: it runs the points that do not fill a last
+batch through a second program of another shape; here the last tile is padded, so
+every point of a batch larger than one tile runs the one program.
 """
 
 from __future__ import annotations
@@ -21,8 +29,7 @@ boundary solve at 10⁶ points is ~1.5x faster tiled, with tiles of 1024–16384
 10 % of each other; the generic engine's kernels (``Model.is_stable``, ...) at 10⁵–10⁶
 points are 2–3.6x faster for Newton steady states and root iterations at 512–8192,
 and a loop-free kernel (the reel's ``is_stable``) loses nothing at 8192 (10–35 % at
-512–2048).  A tile is a multiple of every vector width, so every point of a batch
-larger than one tile runs the same vector code, wherever it sits in the batch."""
+512–2048)."""
 
 
 def map_tiles(fn: Callable[..., Any], *args: Any, tile: int | None = None) -> Any:
