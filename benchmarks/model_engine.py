@@ -16,7 +16,7 @@ machine are noisy; the ratios matter.
 --throughput: points per second of is_stable, growth_rate and eigenvalues for the
 Note (declared structure on N points and Newton alone on N/10, against the fast path
 on the same points), the reel (5 states, N points) and the bead tether at 2, 3, 4, 8,
-16 segments (8-64 states; N/(40k²) points, at least 200), each against numpy.linalg.eigvals on the same stacked Jacobians (ours
+16 segments (8-64 states; N/(4k²) points, at least 200), each against numpy.linalg.eigvals on the same stacked Jacobians (ours
 includes the steady state and the Jacobian; numpy's does not), with the method used.
 Written to benchmarks/results/model_throughput.csv with the load average.
 
@@ -78,10 +78,15 @@ def method(m: tj.Model, kernel: str) -> str:
 
     if kernel in m.kernels:
         return "declared (fast path)"
+    from tetherjax._spectrum.roots import lapack_eigenvalues
+
+    steady = "declared steady state, " if m.closed_form is not None and m is not note else ""
     if m.n_states > POLYNOMIAL_N:
-        return "LAPACK geev"
+        return steady + "LAPACK geev"
+    if kernel in ("eigenvalues", "growth_rate") and lapack_eigenvalues(m):
+        return steady + "LAPACK geev"
     poly = "Berkowitz" if m.n_states <= BERKOWITZ_N else "Berkowitz rolled"
-    return f"{poly} + " + ("Routh" if kernel == "is_stable" else "Aberth")
+    return steady + f"{poly} + " + ("Routh" if kernel == "is_stable" else "Aberth")
 
 
 def throughput(n: int) -> None:
@@ -113,7 +118,7 @@ def throughput(n: int) -> None:
             emit(m.name, m.n_states, count, kernel, count / t, tf / t, (count / t) / rate_np,
                  method(m, kernel) if kernel != "equilibrium" else
                  ("declared closed form" if m.closed_form else "trust-region Newton"))  # fmt: skip
-    sizes = [(reel, n)] + [(beads(k), max(200, n // (40 * k * k))) for k in (2, 3, 4, 8, 16)]
+    sizes = [(reel, n)] + [(beads(k), max(200, n // (4 * k * k))) for k in (2, 3, 4, 8, 16)]
     for m, count in sizes:
         q = random_model_params(m, count)
         rate_np = numpy_eigvals_rate(m, q)

@@ -110,6 +110,79 @@ def test_lambda_crit_converges_with_the_number_of_segments():
     assert crit[-1] < 0.5 * float(tj.lambda_crit(tj.Params.paper()))
 
 
+def _generic(model):
+    """The same equations without the declared steady state: the engine's
+    trust-region Newton on all 4n states from the straight tether."""
+    return tj.Model(f"{model.name}-newton", model.vector_field, model.defaults, initial_guess=model.initial_guess,
+                    units=model.units, ranges=model.ranges, check=model.check)  # fmt: skip
+
+
+def _hanging_taut(n, state, note_x, l0, ea_m):
+    """Rows of ``state`` with every segment in tension and every node on the Note's
+    side of the orbit (the branch the declared steady state follows)."""
+    px, pz = state[:, :n], state[:, n : 2 * n]
+    dx = np.diff(px, axis=1, prepend=0.0)
+    dz = np.diff(pz, axis=1, prepend=0.0)
+    seg = l0[:, None] / n
+    tension = ea_m[:, None] * (np.hypot(dx, dz) - seg) / seg
+    return np.all(tension > 0, axis=1) & np.all(px / note_x[:, None] > 1e-6, axis=1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_declared_steady_state_is_the_generic_newtons(n):
+    # Random points of the whole domain where the Note's assumptions hold, with random
+    # tether mass (up to the subsatellite's) and drag (0.01-10x the Note's tether's):
+    # wherever the generic Newton on the 4n states finds the taut, hanging steady
+    # state, the shooting finds it too, to round-off.  (Elsewhere Newton may find a
+    # slack tether in compression or one trailing horizontally, X = 0: other
+    # equilibria of the same equations, not the Note's branch.)
+    rng = np.random.default_rng(11 + n)
+    p = random_params(rng, 300)
+    keep = np.asarray(tj.assumptions_hold(p))
+    p = jax.tree.map(lambda v: np.asarray(v)[keep], p)
+    size = int(keep.sum())
+    m = beads(n)
+    q = m.params(**{f: jnp.asarray(getattr(p, f)) for f in tj.FIELDS},
+                 mt_m=jnp.asarray(rng.uniform(1e-3, 1.0, size)),
+                 rho_cdd_m=jnp.asarray(2.4e-13 * 10 ** rng.uniform(-2, 1, size)))  # fmt: skip
+    ours, newton = m.equilibrium(q), _generic(m).equilibrium(q)
+    state = np.asarray(newton.state)
+    branch = np.asarray(newton.valid) & _hanging_taut(n, state, np.asarray(tj.equilibrium(p).X),
+                                                      np.asarray(q["l0"]), np.asarray(q["ea_m"]))  # fmt: skip
+    assert branch.sum() >= 0.4 * size
+    valid = np.asarray(ours.valid)
+    assert valid[branch].all()
+    scale = np.max(np.abs(state[branch, : 2 * n]), axis=1, keepdims=True)
+    np.testing.assert_allclose(np.asarray(ours.state)[branch] / scale, state[branch] / scale, rtol=0, atol=1e-10)
+    # Every valid answer is a steady state of the vector field.
+    f = jax.vmap(lambda x, r: m.vector_field(0.0, x, r))(jnp.where(ours.valid[:, None], ours.state, 0.0), q)
+    accel = np.asarray(f)[valid, 2 * n :]
+    load = 3 * np.asarray(q["omega"])[valid, None] ** 2 * np.abs(np.asarray(ours.state)[valid, :n]).max(1, keepdims=True)
+    assert np.all(np.abs(accel) <= 1e-8 * load)
+
+
+def test_declared_steady_state_gradient_is_the_implicit_function_theorems():
+    # d x_s / d p of the shooting (its own 2x2 implicit function theorem) against the
+    # generic Newton's (the 4n-state one) and central differences.
+    m = beads(3)
+    names = ("lam", "ea_m", "rho_cds_m", "l0", "mt_m", "rho_cdd_m")
+
+    def state(model, values):
+        return model.equilibrium(model.params(**dict(zip(names, values)))).state
+
+    base = jnp.asarray([m.defaults[k] for k in names])
+    ours = np.asarray(jax.jacfwd(lambda v: state(m, v))(base))
+    generic = np.asarray(jax.jacfwd(lambda v: state(_generic(m), v))(base))
+    rev = np.asarray(jax.jacrev(lambda v: state(m, v))(base))
+    scale = np.max(np.abs(generic), axis=0, keepdims=True)
+    np.testing.assert_allclose(ours / scale, generic / scale, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(rev / scale, ours / scale, rtol=0, atol=1e-12)
+    for j in range(len(names)):
+        h = 1e-6 * float(base[j])
+        up, down = (np.asarray(state(m, base.at[j].add(s * h))) for s in (1, -1))
+        np.testing.assert_allclose((up - down) / (2 * h) / scale[:, j], ours[:, j] / scale[:, j], rtol=0, atol=1e-5)
+
+
 @pytest.mark.slow
 def test_no_steady_state_is_nan_and_invalid():
     m = beads(3)

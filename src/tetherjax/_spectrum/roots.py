@@ -178,10 +178,29 @@ def _polynomial_roots_jvp(primals, tangents):
     return roots, -dp / slope
 
 
+ROOTS_N = 4
+"""Largest number of states whose eigenvalues come from the characteristic
+polynomial's roots on the CPU; beyond, from LAPACK's ``geev`` of the Jacobian, which
+on the CPU is both faster and closer there (measured, 2-core AMD EPYC, µs per point
+for the roots against geev of the same Jacobians: 2.7 against 1.7 at n = 5, 17.7
+against 5.4 at n = 8, 76 against 11 at n = 12; the roots lie within 5.6e-13 (n = 8)
+and 2.1e-9 (n = 12) of geev's eigenvalues in units of the spectral radius,
+:mod:`tetherjax._spectrum.matrix`).  On other backends, where JAX has no ``geev``,
+the roots serve up to :data:`~tetherjax._spectrum.polynomial.POLYNOMIAL_N`."""
+
+
+def lapack_eigenvalues(model: Model) -> bool:
+    """Whether the model's eigenvalues are LAPACK's (:data:`ROOTS_N`): past
+    POLYNOMIAL_N states always, past ROOTS_N on the CPU."""
+    n = model.n_states
+    return n > POLYNOMIAL_N or (n > ROOTS_N and jax.default_backend() == "cpu")
+
+
 def eigenvalues_point(model: Model, p: ModelParams) -> tuple[jax.Array, jax.Array]:
     """(eigenvalues by decreasing real part, valid) at ONE point: the roots of the
-    characteristic polynomial for n <= POLYNOMIAL_N, LAPACK's beyond."""
-    if model.n_states > POLYNOMIAL_N:
+    characteristic polynomial, or LAPACK's eigenvalues where
+    :func:`lapack_eigenvalues`."""
+    if lapack_eigenvalues(model):
         return jacobian_eigenvalues_point(model, p)
     coeffs, ok = polynomial_point(model, p)
     return roots_where_valid(coeffs, ok), ok

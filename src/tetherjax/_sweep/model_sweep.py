@@ -28,7 +28,8 @@ from .._model.parameters import ModelParams, pointwise
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
 from .._spectrum.polynomial import POLYNOMIAL_N, polynomial_point
-from .._spectrum.roots import largest_real_part, model_growth_rate, roots_where_valid
+from .._spectrum.matrix import jacobian_eigenvalues_point
+from .._spectrum.roots import lapack_eigenvalues, largest_real_part, model_growth_rate, roots_where_valid
 from .._stability.hurwitz import is_hurwitz, model_point
 from .store import _block_axes, _block_data, _BlockComputer, _Blocks, _open_arrays, block_shape
 
@@ -128,13 +129,19 @@ def _chunk(first, other_axes, inner_axis, fixed, *, model, other, other_shape, i
         if "growth_rate" in wanted:
             out["growth_rate"] = model_growth_rate(model, p)
     else:
-        # The growth rate from model_point's own polynomial (or, past POLYNOMIAL_N, its
-        # LAPACK eigenvalues: one geev per program, see _spectrum/matrix.py).
+        # The growth rate from the eigenvalues Model.growth_rate uses: model_point's
+        # own polynomial's roots, or LAPACK's eigenvalues (past POLYNOMIAL_N those
+        # model_point already has; one geev per program, see _spectrum/matrix.py).
         def one(q):
             first, ok, stable, hopf, _ = model_point(model, q)
             if "growth_rate" not in wanted:
                 return ok, stable, hopf, None
-            w = first if model.n_states > POLYNOMIAL_N else roots_where_valid(first, ok)
+            if model.n_states > POLYNOMIAL_N:
+                w = first
+            elif lapack_eigenvalues(model):
+                w = jacobian_eigenvalues_point(model, q)[0]
+            else:
+                w = roots_where_valid(first, ok)
             return ok, stable, hopf, largest_real_part(w)
 
         ok, stable, hopf, growth = pointwise(one, p)
