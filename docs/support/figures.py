@@ -76,6 +76,11 @@ JOBS = {
         ),
         Job("criticality-map", ("tetherjax", "criticality", "-o", OUT)),
         Job(
+            "flexible-tether",
+            ("python", "docs/flexible_tether.py", "--docs", "-o", OUT),
+            ("docs/flexible_tether.py",),
+        ),
+        Job(
             "altitude-solar-cycle",
             ("tetherjax", "sweep", "sweeps/altitude-solar-cycle.toml", "-o", OUT),
             ("sweeps/altitude-solar-cycle.toml",),

@@ -43,10 +43,12 @@ through linear solves only, never through the eigen-solver.
 
 from __future__ import annotations
 
+import functools
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._numerics.linear_solve import solve
 from .._spectrum.eigenvectors import eig
@@ -154,6 +156,21 @@ def _safe_matrix(n: int) -> jax.Array:
     return m.at[0, 1].set(-1.0).at[1, 0].set(1.0).at[0, 0].set(0.0).at[1, 1].set(0.0)
 
 
+@functools.cache
+def _stand_in_pair(n: int) -> tuple[complex, np.ndarray, np.ndarray]:
+    """(λ, q̃, p̃) of :func:`critical_pair` for :func:`_safe_matrix`, computed once by
+    NumPy (a constant: in the program it was a second eigen-decomposition to compile)."""
+    a = -np.diag(np.arange(n, dtype=np.float64))  # _safe_matrix(n), in NumPy
+    if n >= 2:
+        a[0, 1], a[1, 0], a[0, 0], a[1, 1] = -1.0, 1.0, 0.0, 0.0
+    w, v = np.linalg.eig(a)
+    k = int(np.argmax(w.imag))
+    wl, ul = np.linalg.eig(a.T)  # aᵀ u = λ u: uᵀ a = λ uᵀ
+    u = ul[:, int(np.argmin(np.abs(wl - w[k])))]
+    u = u / (u @ v[:, k])
+    return complex(w[k]), v[:, k].astype(np.complex128), np.conj(u).astype(np.complex128)
+
+
 def critical_pair(a: jax.Array):
     """First guess of the critical eigenvalue of the real matrix ``a`` (n, n), under
     ``stop_gradient``: the eigenvalue with Im > 0 nearest the imaginary axis, its right
@@ -223,7 +240,7 @@ def hopf_coefficients(f: Callable, x0: jax.Array,
     # (pair ±i), so that neither values nor gradients see a singular solve.
     a = jnp.where(hopf, a, _safe_matrix(n))
     x0 = jnp.where(hopf, x0, 0.0)
-    stand_in = critical_pair(_safe_matrix(n))
+    stand_in = _stand_in_pair(n)
     lam0 = jnp.where(hopf, lam0, stand_in[0])
     q0 = jnp.where(hopf, q0, stand_in[1])
     p0 = jnp.where(hopf, p0, stand_in[2])

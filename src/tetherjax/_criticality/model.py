@@ -14,6 +14,7 @@ derivatives too.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -40,6 +41,14 @@ def criticality(model: Any, p: Any, name: str, lo: Any, hi: Any, **kw: Any) -> C
         has the state axis last, in the model's state units).
     """
     b = model.find_boundary(p, name, lo, hi, **kw)
+    return _at_boundary(model, name, p, b, lo, hi)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _at_boundary(model: Any, name: str, p: Any, b: Any, lo: Any, hi: Any) -> Criticality:
+    """The criticality at the boundary ``b`` found in [lo, hi]: one compiled program
+    (run op by op, its hundreds of small operations compiled one at a time took 3x
+    the program's own compile time: 30 s against 10 s for the Note's model)."""
     shape = jnp.shape(b.value)
     ok = (b.flag == 0) & (b.kind == int(BoundaryKind.HOPF))
     names = list(p.keys())

@@ -1,8 +1,10 @@
-"""Eigenvalues with right and left eigenvectors of a small real matrix, in plain
-``jax.numpy`` operations (no LAPACK ``geev``, which can deadlock a batched program on
-the CPU: see :mod:`tetherjax._numerics.linear_solve`).
+"""Eigenvalues with right and left eigenvectors of a small real matrix.
 
-The eigenvalues are the roots of the characteristic polynomial
+On the CPU they are LAPACK's (``geev`` with both vectors, one call).  Unlike the
+batched LU (``getrf``), two independent batched ``geev`` calls in one program have not
+deadlocked (:mod:`tetherjax._numerics.linear_solve`): 330 runs of two of them on
+2·10⁴-10⁵ matrices on 2 cores all finished, where ``benchmarks/lapack_deadlock.py``
+hangs 3 runs in 10.  On other backends, in plain ``jax.numpy`` operations: the eigenvalues are the roots of the characteristic polynomial
 (:func:`~tetherjax._spectrum.polynomial.characteristic_polynomial`, Aberth's
 iteration in :mod:`~tetherjax._spectrum.roots`), the engine's own spectrum, up to
 n = :data:`~tetherjax._spectrum.polynomial.POLYNOMIAL_N`; beyond, LAPACK's eigenvalues
@@ -56,6 +58,14 @@ def _pair(a: jax.Array, lam: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def _eig_one(a: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    if jax.default_backend() == "cpu":
+        # LAPACK's geev with both eigenvectors: one call, compiled in no time (the
+        # polynomial's roots and the inverse iterations below were 1.9 s of the
+        # compile time of a criticality at n = 4).
+        w, vl, vr = jax.lax.linalg.eig(a, compute_left_eigenvectors=True, compute_right_eigenvectors=True)
+        u = jnp.conj(vl).T  # rows: uᵀ A = λ uᵀ
+        dot = jnp.sum(u * vr.T, axis=-1)
+        return w, vr, u / jnp.where(dot != 0, dot, 1.0 + 0j)[:, None]
     if a.shape[-1] > POLYNOMIAL_N:  # the polynomial's roots are too far off there
         w = jnp.linalg.eigvals(a)
     else:
