@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+import tetherjax as tj
 from tetherjax._cli.main import main
 
 
@@ -72,3 +73,35 @@ def test_point_reports_the_model_assumption(capsys):
     assert main(["point", "--json"]) == 0
     a = json.loads(capsys.readouterr().out)["assumptions"]
     assert a["hold"] and a["max_l_over_radius"] == 0.05 and 0.015 < a["l_over_radius"] < 0.016
+
+
+def test_continue_follows_the_notes_branch_through_its_hopf_point(tmp_path, capsys):
+    out = tmp_path / "results"
+    argv = ["continue", "--model", "tetherjax.models:note", "--parameter", "lam", "--lo", "1e-6", "--hi", "1e-4",
+            "-o", str(out), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    (hopf,) = summary["hopf_points"]
+    assert hopf["value"] == pytest.approx(float(tj.lambda_crit(tj.Params.paper())), rel=1e-10)
+    assert summary["stop"] == "left [lo, hi]" and summary["stability_changes"] == 1
+    import xarray as xr
+
+    with xr.open_dataset(out / "continue-note-lam.nc") as ds:
+        assert ds.sizes["hopf"] == 1 and float(ds["lam"].max()) == pytest.approx(1e-4)
+    assert (out / "continue-note-lam.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--parameter", "nope", "--lo", "1e-6", "--hi", "1e-4"], "--parameter 'nope' is not a parameter"),
+        (["--parameter", "lam", "--lo", "1e-4", "--hi", "1e-6"], "need finite --lo < --hi"),
+        (["--parameter", "lam", "--lo", "1e-6", "--hi", "1e-4", "--set", "ea_m=-1"], "ea_m = -1.0"),
+        (["--parameter", "lam", "--lo", "1e-6", "--hi", "1e-4", "--state", "Q"], "--state 'Q' is not a state"),
+        (["--parameter", "lam", "--lo", "1e-6", "--hi", "1e-4", "--max-step", "0"], "--max-step 0.0"),
+    ],
+)
+def test_continue_refuses_bad_input_in_one_line(args, fragment, tmp_path, capsys):
+    assert main(["continue", "--model", "tetherjax.models:note", *args, "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and "Traceback" not in err

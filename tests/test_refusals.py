@@ -211,7 +211,7 @@ def test_every_option_has_help_and_output_is_spelled_one_way():
         assert action.help, (command, action.option_strings or action.dest)
         if "-o" in action.option_strings:
             outputs[command] = tuple(action.option_strings)
-    assert set(outputs) == {"paper", "sweep", "simulate", "criticality", "risk"}
+    assert set(outputs) == {"paper", "sweep", "simulate", "criticality", "risk", "continue"}
     assert set(outputs.values()) == {("-o", "--output")}
     # the old spellings still work, hidden
     args = parser.parse_args(["sweep", "f.toml", "--out-dir", "d"])

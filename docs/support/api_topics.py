@@ -11,7 +11,7 @@ TOPICS: dict[str, tuple[str, tuple[str, ...]]] = {
     # page slug: (title, module prefixes, most specific first across pages)
     "models": ("Your own model", (
         "tetherjax._model.model", "tetherjax._model.parameters", "tetherjax._equilibrium.newton",
-        "tetherjax._boundary.model_search", "tetherjax._criticality.generic")),
+        "tetherjax._boundary.model_search", "tetherjax._criticality.generic", "tetherjax._continuation")),
     "kernels": ("The Note's kernels", (
         "tetherjax._model", "tetherjax._equilibrium", "tetherjax._linearisation",
         "tetherjax._spectrum", "tetherjax._stability", "tetherjax._numerics")),

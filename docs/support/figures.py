@@ -76,6 +76,11 @@ JOBS = {
         ),
         Job("criticality-map", ("tetherjax", "criticality", "-o", OUT)),
         Job(
+            "continue-note",
+            ("tetherjax", "continue", "--model", "tetherjax.models:note", "--parameter", "ea_m",
+             "--lo", "1", "--hi", "100", "--set", "lam=1e-5", "-o", OUT),
+        ),
+        Job(
             "flexible-tether",
             ("python", "docs/flexible_tether.py", "--docs", "-o", OUT),
             ("docs/flexible_tether.py",),

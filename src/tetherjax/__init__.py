@@ -146,6 +146,9 @@ from ._boundary.model_search import ModelBoundaryCurve as ModelBoundaryCurve  # 
 from ._equilibrium.newton import ModelEquilibrium as ModelEquilibrium  # noqa: E402
 from ._model.model import Model as Model  # noqa: E402
 from ._model.model import ModelParams as ModelParams  # noqa: E402
+from ._continuation.equilibria import BranchPoint as BranchPoint  # noqa: E402
+from ._continuation.equilibria import EquilibriumBranch as EquilibriumBranch  # noqa: E402
+from ._continuation.equilibria import continue_equilibria as continue_equilibria  # noqa: E402
 
 
 def __getattr__(name: str):

@@ -515,6 +515,18 @@ example: the smallest reel damping gain that stabilises the Note's unstable case
 _MODEL_BOUNDARY_DESCRIPTION = 'tetherjax model-boundary: the stability boundary of any tetherjax.Model (named\npackage.module:attribute) in one of its parameters, its kind (hopf or fold) and\nits gradient with respect to every other parameter (implicit function theorem).'
 
 
+def _model_arguments(parser: argparse.ArgumentParser, flag: str, flag_help: str, lo_help: str, hi_help: str) -> None:
+    """--model, the parameter ``flag``, --lo, --hi and --set: the arguments of the
+    commands that run one of a model's parameters over a range."""
+    parser.add_argument("--model", required=True, metavar="MODULE:ATTR",
+                        help="the model, e.g. tetherjax.models:reel or mypackage.models:lorenz")  # fmt: skip
+    parser.add_argument(flag, required=True, metavar="NAME", help=flag_help)
+    parser.add_argument("--lo", type=float, required=True, metavar="A", help=lo_help)
+    parser.add_argument("--hi", type=float, required=True, metavar="B", help=hi_help)
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="another parameter's value (repeatable; default: the model's)")  # fmt: skip
+
+
 def _model_boundary(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "model-boundary",
@@ -523,18 +535,43 @@ def _model_boundary(subparsers: argparse._SubParsersAction) -> None:
         epilog=_MODEL_BOUNDARY_EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--model", required=True, metavar="MODULE:ATTR",
-                        help="the model, e.g. tetherjax.models:reel or mypackage.models:lorenz")  # fmt: skip
-    parser.add_argument("--solve-for", required=True, metavar="NAME", help="the parameter to solve for")
-    parser.add_argument("--lo", type=float, required=True, metavar="A", help="lower end of the bracket")
-    parser.add_argument("--hi", type=float, required=True, metavar="B", help="upper end of the bracket")
-    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="another parameter's value (repeatable; default: the model's)")  # fmt: skip
+    _model_arguments(parser, "--solve-for", "the parameter to solve for", "lower end of the bracket",
+                     "upper end of the bracket")  # fmt: skip
     parser.add_argument("--samples", type=int, default=33, metavar="N",
                         help="grid points on which crossings are counted (default 33)")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
     parser.set_defaults(func="tetherjax._cli.model_boundary:run")
+
+
+_CONTINUE_EXAMPLE = """\
+example: the Note's steady states in lambda, through its Hopf point lambda* = 2.2e-5 1/m
+  tetherjax continue --model tetherjax.models:note --parameter lam --lo 1e-6 --hi 1e-4 -o results
+"""
+
+
+_CONTINUE_DESCRIPTION = 'tetherjax continue: the branch of steady states of any tetherjax.Model (named\npackage.module:attribute) in one parameter, through folds, with its folds and\nHopf points (pseudo-arclength continuation); writes the branch (NetCDF) and its\nfigure (PNG).'
+
+
+def _continue(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "continue",
+        help="follow a model's steady states in one parameter: folds, Hopf points, stability",
+        description=_CONTINUE_DESCRIPTION,
+        epilog=_CONTINUE_EXAMPLE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _model_arguments(parser, "--parameter", "the parameter to continue in", "where the branch starts",
+                     "the other end of the range")  # fmt: skip
+    parser.add_argument("--state", default=None, metavar="NAME", help="the state drawn (default: the first)")
+    parser.add_argument("--max-steps", type=int, default=2000, metavar="N", help="points at most (default 2000)")
+    parser.add_argument("--max-step", type=float, default=0.05, metavar="H",
+                        help="the largest step, in scaled arclength (a fraction of --hi − --lo; default 0.05)")  # fmt: skip
+    parser.add_argument("-o", "--output", default="results", metavar="DIR", help="output folder (default: results)")
+    parser.add_argument("--no-plots", action="store_true", help="write no PNG")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quiet", action="store_true", help="no progress on the terminal")
+    parser.set_defaults(func="tetherjax._cli.continuation:run")
 
 
 _RISK_DESCRIPTION = """\
@@ -578,5 +615,5 @@ def _risk(subparsers: argparse._SubParsersAction) -> None:
 
 
 COMMANDS = (_paper, _boundary, _sweep, _simulate, _criticality, _system, _verify,
-            _model_boundary, _risk)
+            _model_boundary, _continue, _risk)
 """The commands in the order ``tetherjax --help`` lists them."""

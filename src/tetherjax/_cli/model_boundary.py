@@ -6,37 +6,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 from .._output.units import unit_ratio, with_unit
 from .main import CLIError
+from .model_args import model_range
 
 def run(args: argparse.Namespace) -> int:
     import jax
 
     from .._boundary.search import BoundaryFlag
     from .._output.progress import Progress
-    from .._sweep.model_file import resolve_model
 
-    try:
-        model = resolve_model(args.model)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
-    name = args.solve_for
-    if name not in model.names:
-        raise CLIError(f"--solve-for {name!r} is not a parameter of {model.name!r}; parameters are {', '.join(model.names)}")
-    values = {}
-    for item in args.set:
-        key, sep, text = item.partition("=")
-        if not sep or key not in model.names:
-            raise CLIError(f"--set {item!r}: need NAME=VALUE with NAME one of {', '.join(model.names)}")
-        try:
-            values[key] = float(text)
-        except ValueError:
-            raise CLIError(f"--set {item!r}: {text!r} is not a number") from None
-    lo, hi = float(args.lo), float(args.hi)
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise CLIError(f"bad bracket for {name}: need finite --lo < --hi, got {lo!r}, {hi!r}")
+    model, name, values, lo, hi = model_range(args, "--solve-for", args.solve_for, "bracket")
     p = model.params(**{**values, name: lo})  # scalar check (ParameterError -> exit 2)
     progress = Progress(f"model-boundary {model.name}", quiet=args.quiet or args.json)
     with progress.stage(f"solving for {name} in [{lo:g}, {hi:g}] (compiling first)"):

@@ -279,6 +279,15 @@ class Model:
         return criticality(self, p, name, lo, hi, **kw)
 
 
+    def continue_equilibria(self, p: ModelParams, name: str, lo: float, hi: float, **kw: Any):
+        """The branch of steady states in parameter ``name`` from ``lo`` while in
+        [lo, hi], through folds, with folds and Hopf points located (pseudo-arclength
+        continuation); see :func:`tetherjax._continuation.equilibria.continue_equilibria`."""
+        from .._continuation.equilibria import continue_equilibria
+
+        return continue_equilibria(self, p, name, lo, hi, **kw)
+
+
 KERNELS = ("is_stable", "growth_rate", "eigenvalues")
 """The batch kernels a model may declare in closed form (``Model(kernels=...)``)."""
 

@@ -1,0 +1,1 @@
+"""Continuation: following steady states (and, later, cycles) through parameters."""

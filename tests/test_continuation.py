@@ -1,0 +1,145 @@
+"""Continuation of steady states (tetherjax._continuation.equilibria): folds and Hopf
+points against closed forms, branches through turning points, the Note's Hopf point
+against Eq. (21)'s λ* and the fast path's frequency, stability against the engine's."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tetherjax as tj
+from tetherjax.models import note
+
+
+def _model(name, field, mu0, **kw):
+    return tj.Model(name, lambda t, x, p: field(x, p["mu"]), {"mu": mu0}, **kw)
+
+
+def test_a_fold_is_located_and_passed():
+    # x' = -mu - x²: x = ±sqrt(-mu), one fold at mu = 0; stable where x > 0.
+    m = _model("fold", lambda x, mu: jnp.array([-mu - x[0] ** 2]), -1.0, initial_guess=lambda p: jnp.ones(1))
+    b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
+    assert b.stop == "left [lo, hi]" and len(b.folds) == 1 and not b.hopf_points
+    assert abs(b.folds[0].parameter) < 1e-12 and abs(b.folds[0].state[0]) < 1e-6
+    x, mu = b.state[:, 0], b.parameter
+    np.testing.assert_allclose(mu, -(x**2), rtol=0, atol=1e-12)
+    assert x[0] == pytest.approx(1.0) and x[-1] == pytest.approx(-1.0)  # back to mu = lo on the other side
+    away = np.abs(x) > 1e-8
+    np.testing.assert_array_equal(b.stable[away], (x > 0)[away])
+
+
+def test_an_s_shaped_branch_passes_both_turning_points():
+    # x' = mu + x - x³: mu = x³ - x, folds at x = ∓1/√3, mu = ±2/(3√3).
+    m = _model("s", lambda x, mu: jnp.array([mu + x[0] - x[0] ** 3]), -1.0, initial_guess=lambda p: -jnp.ones(1))
+    b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
+    c = 1.0 / math.sqrt(3.0)
+    folds = sorted((f.state[0], f.parameter) for f in b.folds)
+    assert len(folds) == 2
+    np.testing.assert_allclose(folds[0], (-c, 2 * c / 3), atol=1e-7)
+    np.testing.assert_allclose(folds[1], (c, -2 * c / 3), atol=1e-7)
+    assert b.parameter[-1] == pytest.approx(1.0) and b.state[-1, 0] > 1.0
+    # (At the located folds the real eigenvalue is zero to round-off: either flag.)
+    away = np.abs(1 - 3 * b.state[:, 0] ** 2) > 1e-8
+    np.testing.assert_array_equal(b.stable[away], (np.abs(b.state[:, 0]) > c)[away])
+
+
+def test_a_fold_off_zero_is_located_to_round_off():
+    # x' = mu eˣ - x: mu = x e⁻ˣ, the fold at x = 1, mu = 1/e.
+    m = _model("bratu", lambda x, mu: jnp.array([mu * jnp.exp(x[0]) - x[0]]), 0.1,
+               initial_guess=lambda p: jnp.full(1, 0.1))  # fmt: skip
+    b = m.continue_equilibria(m.params(), "mu", 0.05, 0.5)
+    (fold,) = b.folds
+    assert fold.parameter == pytest.approx(1 / math.e, rel=1e-13)
+    assert fold.state[0] == pytest.approx(1.0, abs=1e-7)
+    np.testing.assert_allclose(b.parameter * np.exp(b.state[:, 0]), b.state[:, 0], rtol=1e-10)
+
+
+def test_a_hopf_point_is_located_with_its_frequency():
+    def field(x, mu):
+        r2 = x[0] ** 2 + x[1] ** 2
+        return jnp.array([(mu - 0.3) * x[0] - 2 * x[1] - x[0] * r2, 2 * x[0] + (mu - 0.3) * x[1] - x[1] * r2])
+
+    m = _model("hopf", field, -1.0, equilibrium=lambda p: jnp.zeros(2))
+    b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
+    (h,) = b.hopf_points
+    assert h.parameter == pytest.approx(0.3, abs=1e-12) and h.omega == pytest.approx(2.0, rel=1e-12)
+    away = np.abs(b.parameter - 0.3) > 1e-10
+    np.testing.assert_array_equal(b.stable[away], (b.parameter < 0.3)[away])
+
+
+@pytest.mark.parametrize("ea_m, rho", [(20.0, 2e-9), (3.0, 4e-9), (150.0, 1e-9)])
+def test_the_notes_hopf_point_is_lambda_crit(ea_m, rho):
+    p = tj.Params.paper(ea_m=ea_m, rho_cds_m=rho)
+    lam_star = float(tj.lambda_crit(p))
+    b = note.continue_equilibria(note.params(ea_m=ea_m, rho_cds_m=rho), "lam", lam_star / 5, lam_star * 5)
+    (h,) = b.hopf_points
+    assert h.parameter == pytest.approx(lam_star, rel=1e-10)
+    fast = tj.criticality(p, "lam", lam_star / 5, lam_star * 5)
+    assert h.omega == pytest.approx(float(fast.omega), rel=1e-8)
+    # Along the branch: the Note's closed-form steady state and its exact stability.
+    q = tj.Params.paper(ea_m=ea_m, rho_cds_m=rho, lam=jnp.asarray(b.parameter))
+    eq = tj.equilibrium(q)
+    np.testing.assert_allclose(b.state[:, 0], np.asarray(eq.X), rtol=1e-9)
+    np.testing.assert_allclose(b.state[:, 1], np.asarray(eq.Z), rtol=1e-9)
+    away = np.abs(b.parameter / lam_star - 1) > 1e-6
+    np.testing.assert_array_equal(b.stable[away], np.asarray(tj.is_stable(q))[away])
+
+
+def test_the_branch_as_a_dataset(tmp_path):
+    m = _model("fold", lambda x, mu: jnp.array([-mu - x[0] ** 2]), -1.0, initial_guess=lambda p: jnp.ones(1))
+    b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
+    ds = b.to_dataset()
+    assert ds.sizes["point"] == len(b.parameter) and ds.sizes["fold"] == 1 and ds.sizes["hopf"] == 0
+    np.testing.assert_array_equal(ds["mu"].values, b.parameter)
+    ds.to_netcdf(tmp_path / "branch.nc")
+    import xarray as xr
+
+    with xr.open_dataset(tmp_path / "branch.nc") as back:
+        np.testing.assert_array_equal(back["steady_state"].values, b.state)
+        assert back.attrs["stop"] == "left [lo, hi]"
+
+
+def test_a_branch_that_ends_stops_there():
+    # The Note's steady state exists only while the drag can be held: |Z_s| < l_s,
+    # rho_cds_m < 1.58982e-8 1/m at the Note's other values, where the
+    # tether lies along the track (Eqs. (13), (25)).
+    b = note.continue_equilibria(note.params(lam=1e-5), "rho_cds_m", 1e-10, 1e-6)
+    assert b.stop == "step too small"
+    assert 1.589e-8 < b.parameter.max() < 1.5899e-8
+    q = tj.Params.paper(lam=1e-5, rho_cds_m=jnp.asarray(b.parameter))
+    assert np.asarray(tj.equilibrium(q).valid).all()
+    np.testing.assert_allclose(b.state[:, 1], np.asarray(tj.equilibrium(q).Z), rtol=1e-8)
+
+
+def test_refusals_say_what_is_wrong():
+    m = _model("fold", lambda x, mu: jnp.array([-mu - x[0] ** 2]), -1.0, initial_guess=lambda p: jnp.ones(1))
+    with pytest.raises(ValueError, match="lo < hi"):
+        m.continue_equilibria(m.params(), "mu", 1.0, -1.0)
+    with pytest.raises(ValueError, match="not a parameter"):
+        m.continue_equilibria(m.params(), "nu", -1.0, 1.0)
+    with pytest.raises(ValueError, match="no steady state at mu = 0.5"):
+        m.continue_equilibria(m.params(), "mu", 0.5, 1.0)
+    with pytest.raises(ValueError, match="scalar"):
+        m.continue_equilibria(m.params(mu=jnp.array([-1.0, -0.5])), "mu", -1.0, 1.0)
+
+
+def test_the_lorenz_hopf_point_is_the_closed_forms():
+    # On C+: r* = σ(σ + b + 3)/(σ − b − 1), ω² = b(σ + r*) (the cubic λ³ + (σ + b + 1)λ²
+    # + b(σ + r)λ + 2bσ(r − 1) at λ = iω).
+    def lorenz(t, x, p):
+        return jnp.stack([p["sigma"] * (x[1] - x[0]), x[0] * (p["r"] - x[2]) - x[1], x[0] * x[1] - p["b"] * x[2]])
+
+    def near_c_plus(p):
+        c = jnp.sqrt(p["b"] * (p["r"] - 1.0))
+        return jnp.stack([1.1 * c, 0.9 * c, p["r"] - 1.0])
+
+    m = tj.Model("lorenz", lorenz, {"sigma": 10.0, "r": 28.0, "b": 8 / 3}, initial_guess=near_c_plus)
+    for sigma, b in [(10.0, 8 / 3), (16.0, 4.0)]:
+        r_star = sigma * (sigma + b + 3) / (sigma - b - 1)
+        branch = m.continue_equilibria(m.params(sigma=sigma, b=b), "r", 2.0, 1.5 * r_star)
+        (h,) = branch.hopf_points
+        assert h.parameter == pytest.approx(r_star, rel=1e-11)
+        assert h.omega == pytest.approx(math.sqrt(b * (sigma + r_star)), rel=1e-10)
+        c = np.sqrt(b * (branch.parameter - 1))
+        np.testing.assert_allclose(branch.state[:, 0], c, rtol=1e-10)
