@@ -20,7 +20,7 @@ def test_a_fold_is_located_and_passed():
     # x' = -mu - x²: x = ±sqrt(-mu), one fold at mu = 0; stable where x > 0.
     m = _model("fold", lambda x, mu: jnp.array([-mu - x[0] ** 2]), -1.0, initial_guess=lambda p: jnp.ones(1))
     b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
-    assert b.stop == "left [lo, hi]" and len(b.folds) == 1 and not b.hopf_points
+    assert b.stop == "left [lo, hi]" and len(b.folds) == 1 and not b.hopf_points and not b.branch_points
     assert abs(b.folds[0].parameter) < 1e-12 and abs(b.folds[0].state[0]) < 1e-6
     x, mu = b.state[:, 0], b.parameter
     np.testing.assert_allclose(mu, -(x**2), rtol=0, atol=1e-12)
@@ -55,6 +55,18 @@ def test_a_fold_off_zero_is_located_to_round_off():
     np.testing.assert_allclose(b.parameter * np.exp(b.state[:, 0]), b.state[:, 0], rtol=1e-10)
 
 
+@pytest.mark.parametrize("field", [lambda x, mu: jnp.array([(mu - 0.2) * x[0] - x[0] ** 3]),   # pitchfork
+                                   lambda x, mu: jnp.array([(mu - 0.2) * x[0] - x[0] ** 2])])  # transcritical
+def test_a_branch_point_is_located_on_the_trivial_branch(field):
+    m = _model("branch", field, -1.0, initial_guess=lambda p: jnp.zeros(1))
+    b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
+    (bp,) = b.branch_points
+    assert bp.parameter == pytest.approx(0.2, abs=1e-12) and not b.folds and not b.hopf_points
+    np.testing.assert_array_equal(b.state[:, 0], 0.0)  # straight on along x = 0
+    away = np.abs(b.parameter - 0.2) > 1e-10
+    np.testing.assert_array_equal(b.stable[away], (b.parameter < 0.2)[away])
+
+
 def test_a_hopf_point_is_located_with_its_frequency():
     def field(x, mu):
         r2 = x[0] ** 2 + x[1] ** 2
@@ -64,6 +76,7 @@ def test_a_hopf_point_is_located_with_its_frequency():
     b = m.continue_equilibria(m.params(), "mu", -1.0, 1.0)
     (h,) = b.hopf_points
     assert h.parameter == pytest.approx(0.3, abs=1e-12) and h.omega == pytest.approx(2.0, rel=1e-12)
+    assert h.l1 == pytest.approx(-1.0, rel=1e-10)  # 2s/ω with s = -1, ω = 2 (supercritical)
     away = np.abs(b.parameter - 0.3) > 1e-10
     np.testing.assert_array_equal(b.stable[away], (b.parameter < 0.3)[away])
 
@@ -77,6 +90,7 @@ def test_the_notes_hopf_point_is_lambda_crit(ea_m, rho):
     assert h.parameter == pytest.approx(lam_star, rel=1e-10)
     fast = tj.criticality(p, "lam", lam_star / 5, lam_star * 5)
     assert h.omega == pytest.approx(float(fast.omega), rel=1e-8)
+    assert h.l1 == pytest.approx(float(fast.l1), rel=1e-6)
     # Along the branch: the Note's closed-form steady state and its exact stability.
     q = tj.Params.paper(ea_m=ea_m, rho_cds_m=rho, lam=jnp.asarray(b.parameter))
     eq = tj.equilibrium(q)
@@ -143,3 +157,20 @@ def test_the_lorenz_hopf_point_is_the_closed_forms():
         assert h.omega == pytest.approx(math.sqrt(b * (sigma + r_star)), rel=1e-10)
         c = np.sqrt(b * (branch.parameter - 1))
         np.testing.assert_allclose(branch.state[:, 0], c, rtol=1e-10)
+        # Subcritical (the Lorenz Hopf bifurcation is), as the engine's criticality says.
+        crit = m.criticality(m.params(sigma=sigma, b=b), "r", 2.0, 1.5 * r_star)
+        assert h.l1 > 0 and h.l1 == pytest.approx(float(crit.l1), rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_reel_and_bead_models_hopf_points_are_their_boundaries():
+    # Two of the engine's shipped models: the continuation's Hopf point against the
+    # model's own boundary solve (grid count + Chandrupatla on the Hurwitz test).
+    from tetherjax.models import beads, reel
+
+    for m, p, name, lo, hi in [(reel, reel.params(lam=1.5e-4), "k_v", 1.0, 1000.0),
+                               (beads(2), beads(2).params(), "lam", 1e-6, 1e-4)]:  # fmt: skip
+        b = m.continue_equilibria(p, name, lo, hi)
+        (h,) = b.hopf_points
+        assert h.parameter == pytest.approx(float(m.find_boundary(p, name, lo, hi).value), rel=1e-10)
+        assert np.isfinite(h.l1) and b.stable[0] != b.stable[-1]

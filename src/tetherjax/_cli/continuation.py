@@ -51,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
         "model": model.name, "parameter": name, "unit": unit, "points": int(len(branch.parameter)),
         "range": [float(branch.parameter.min()), float(branch.parameter.max())], "stop": branch.stop,
         "folds": [{"value": p.parameter, "state": p.state.tolist()} for p in branch.folds],
-        "hopf_points": [{"value": p.parameter, "omega": p.omega, "state": p.state.tolist()} for p in branch.hopf_points],
+        "hopf_points": [{"value": p.parameter, "omega": p.omega, "l1": p.l1, "state": p.state.tolist()}
+                        for p in branch.hopf_points],
+        "branch_points": [{"value": p.parameter, "state": p.state.tolist()} for p in branch.branch_points],
         "stability_changes": changes, "files": [str(f) for f in files],
     }  # fmt: skip
     if args.json:
@@ -63,7 +65,11 @@ def run(args: argparse.Namespace) -> int:
           f"stable at the start: {bool(branch.stable[0])}, {changes} change(s) of stability")  # fmt: skip
     for p in branch.folds:
         print(f"  fold at {name} = {with_unit(f'{p.parameter:.12g}', unit)}")
+    for p in branch.branch_points:
+        print(f"  branch point (pitchfork or transcritical) at {name} = {with_unit(f'{p.parameter:.12g}', unit)}")
     for p in branch.hopf_points:
-        print(f"  Hopf point at {name} = {with_unit(f'{p.parameter:.12g}', unit)}, ω = {p.omega:.9g} 1/time")
+        kind = "supercritical" if p.l1 < 0 else "subcritical" if p.l1 > 0 else "degenerate or not simple"
+        print(f"  Hopf point at {name} = {with_unit(f'{p.parameter:.12g}', unit)}, ω = {p.omega:.9g} 1/time, "
+              f"l1 = {p.l1:+.6g} ({kind})")
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0

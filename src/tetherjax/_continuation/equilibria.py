@@ -26,10 +26,13 @@ the earlier one, each trial point corrected onto the branch:
   τ_μ(σ) = 0;
 - a **Hopf point** where the number of eigenvalues with Im ≠ 0 and Re > 0 changes by
   two: Re λ(σ) = 0 for the complex eigenvalue nearest the imaginary axis (with its
-  frequency ω = |Im λ|).
+  frequency ω = |Im λ| and its first Lyapunov coefficient l1,
+  :mod:`tetherjax._criticality.lyapunov`, on the branch's own state).
 
-Branch points (a real eigenvalue through zero without a turn: pitchfork,
-transcritical) are not located; the stability column shows them.
+- a **branch point** (pitchfork, transcritical: another branch crosses this one)
+  where the number of real eigenvalues with Re > 0 changes without a fold in the
+  step: the real eigenvalue nearest zero through zero.  The continuation goes
+  straight on along the branch it follows (switching branches there is not done).
 """
 
 from __future__ import annotations
@@ -68,19 +71,23 @@ class BranchPoint(NamedTuple):
     Attributes:
         parameter: the continued parameter's value there (its units).
         state: the steady state there (n,), the model's state units.
-        kind: ``"fold"`` or ``"hopf"``.
+        kind: ``"fold"``, ``"hopf"`` or ``"branch"``.
         omega: the Hopf frequency |Im λ| (1/time); NaN at a fold.
+        l1: the first Lyapunov coefficient at a Hopf point (1/state², l1 < 0:
+            supercritical; :func:`tetherjax.hopf_coefficients` on the branch's own
+            state); NaN at a fold.
 
     Examples:
         >>> import tetherjax as tj
         >>> tj.BranchPoint._fields            # the entries of EquilibriumBranch.folds and .hopf_points
-        ('parameter', 'state', 'kind', 'omega')
+        ('parameter', 'state', 'kind', 'omega', 'l1')
     """
 
     parameter: float
     state: np.ndarray
     kind: str
     omega: float
+    l1: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +105,9 @@ class EquilibriumBranch:
         arclength: (m,) the scaled arclength from the start.
         folds: the folds found (:class:`BranchPoint`).
         hopf_points: the Hopf points found (:class:`BranchPoint`).
+        branch_points: where a real eigenvalue crosses zero without a turn (a
+            pitchfork or transcritical point: another branch crosses this one there;
+            :class:`BranchPoint` of kind ``"branch"``).
         state_names: the model's state names.
         stop: why the continuation stopped (``"left [lo, hi]"``, ``"max_steps"`` or
             ``"step too small"``: the branch ends, e.g. where the steady state
@@ -127,6 +137,7 @@ class EquilibriumBranch:
     hopf_points: tuple[BranchPoint, ...]
     state_names: tuple[str, ...]
     stop: str
+    branch_points: tuple[BranchPoint, ...] = ()
 
     def __repr__(self) -> str:
         return (f"EquilibriumBranch({self.model!r}, {self.name!r}, {len(self.parameter)} points, "
@@ -160,6 +171,10 @@ class EquilibriumBranch:
                 "hopf_parameter": (("hopf",), hopfs, {"units": self.unit}),
                 "hopf_state": (("hopf", "state"), states(self.hopf_points)),
                 "hopf_omega": (("hopf",), np.array([p.omega for p in self.hopf_points], dtype=float), {"units": "1/time"}),
+                "branch_point_parameter": (("branch_point",), np.array([p.parameter for p in self.branch_points], dtype=float),
+                                           {"units": self.unit}),
+                "hopf_l1": (("hopf",), np.array([p.l1 for p in self.hopf_points], dtype=float),
+                            {"long_name": "first Lyapunov coefficient (< 0: supercritical)", "units": "1/state^2"}),
             },
             coords={"state": names, "mode": np.arange(n)},
             attrs={"model": self.model, "parameter": self.name, "stop": self.stop,
@@ -243,12 +258,38 @@ def _scales(model: Model, p: ModelParams, name: str, x0: np.ndarray, span: float
     return _Scales(jnp.asarray(sx), jnp.asarray(float(span)), jnp.asarray(rows))
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _hopf_l1(model: Model, name: str, p: ModelParams, x: jax.Array, mu: jax.Array) -> jax.Array:
+    from .._criticality.lyapunov import hopf_coefficients
+
+    q = p.replace(**{name: mu})
+    return hopf_coefficients(lambda y: model.vector_field(0.0, y, q), x).l1
+
+
+def _l1(model: Model, name: str, p: ModelParams, x: np.ndarray, mu: float) -> float:
+    """l1 at the Hopf point (x, μ) of the branch (NaN where the pair is not simple)."""
+    return float(_hopf_l1(model, name, p, jnp.asarray(x), jnp.asarray(mu)))
+
+
 def _ordered(w: np.ndarray) -> np.ndarray:
     return w[np.lexsort((-w.imag, -w.real))]
 
 
 def _complex_unstable(w: np.ndarray, scale: float) -> int:
     return int(np.sum((np.abs(w.imag) > 1e-9 * scale) & (w.real > 0)))
+
+
+def _real_unstable(w: np.ndarray, scale: float) -> int:
+    return int(np.sum((np.abs(w.imag) <= 1e-9 * scale) & (w.real > 0)))
+
+
+def _critical_real(w: np.ndarray, scale: float) -> float:
+    """The real eigenvalue nearest zero."""
+    real = np.abs(w.imag) <= 1e-9 * scale
+    if not real.any():
+        return float("nan")
+    r = w.real[real]
+    return float(r[np.argmin(np.abs(r))])
 
 
 def _critical_real_part(w: np.ndarray, scale: float) -> float:
@@ -385,6 +426,7 @@ def continue_equilibria(
     params, states, eigs = [mu], [x], [w]
     folds: list[BranchPoint] = []
     hopfs: list[BranchPoint] = []
+    branches: list[BranchPoint] = []
     h = step
     stop = "max_steps"
     radius = max(float(np.max(np.abs(w))), 1e-300)
@@ -416,8 +458,29 @@ def continue_equilibria(
             zz = corrected(z0, t0, sigma)[0]
             if zz is not None:
                 xf, muf, wf = point(zz)
-                folds.append(BranchPoint(muf, xf, "fold", float("nan")))
+                folds.append(BranchPoint(muf, xf, "fold", float("nan"), float("nan")))
                 special.append((sigma, xf, muf, wf))
+        turned = bool(special)  # a fold in this step: its real eigenvalue crossed there
+        if not turned and _real_unstable(w, radius) != _real_unstable(w_new, radius):
+            ra, rb = _critical_real(w, radius), _critical_real(w_new, radius)
+            if math.isfinite(ra) and math.isfinite(rb) and ra * rb <= 0:
+                z0, t0 = z, t
+
+                def real_root(sigma):
+                    zz = corrected(z0, t0, sigma)[0]
+                    return float("nan") if zz is None else _critical_real(point(zz)[2], radius)
+
+                sigma = _illinois(real_root, 0.0, h, ra, rb, LOCATE_RTOL * h)
+                # The bordered Jacobian is singular at a branch point itself (F_x and
+                # F_μ both have the null direction): correct just beside it.
+                for nudge in (0.0, 1e-12, -1e-12, 1e-9, -1e-9):
+                    zz = corrected(z0, t0, sigma + nudge * h)[0]
+                    if zz is not None:
+                        break
+                if zz is not None:
+                    xr, mur, wr = point(zz)
+                    branches.append(BranchPoint(mur, xr, "branch", float("nan"), float("nan")))
+                    special.append((sigma, xr, mur, wr))
         if _complex_unstable(w, radius) != _complex_unstable(w_new, radius):
             ra, rb = _critical_real_part(w, radius), _critical_real_part(w_new, radius)
             if math.isfinite(ra) and math.isfinite(rb) and ra * rb <= 0:
@@ -434,7 +497,7 @@ def continue_equilibria(
                     complex_ = np.abs(wh.imag) > 1e-9 * radius
                     c = wh[complex_]
                     omega = float(np.abs(c.imag[np.argmin(np.abs(c.real))]))
-                    hopfs.append(BranchPoint(muh, xh, "hopf", omega))
+                    hopfs.append(BranchPoint(muh, xh, "hopf", omega, _l1(model, name, q, xh, muh)))
                     special.append((sigma, xh, muh, wh))
         for sigma, xs_, mus_, ws_ in sorted(special, key=lambda item: item[0]):
             if lo <= mus_ <= hi:
@@ -469,6 +532,7 @@ def continue_equilibria(
         arclength=np.array(arcs),
         folds=tuple(folds),
         hopf_points=tuple(hopfs),
+        branch_points=tuple(branches),
         state_names=tuple(model.state_names),
         stop=stop,
     )
