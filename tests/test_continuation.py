@@ -174,3 +174,54 @@ def test_the_reel_and_bead_models_hopf_points_are_their_boundaries():
         (h,) = b.hopf_points
         assert h.parameter == pytest.approx(float(m.find_boundary(p, name, lo, hi).value), rel=1e-10)
         assert np.isfinite(h.l1) and b.stable[0] != b.stable[-1]
+
+
+def _bautin_normal_form():
+    # ṙ = r (mu + nu r² - r⁴), θ̇ = 1: a Hopf point at mu = 0 with l1 = 2 nu/ω = 2 nu,
+    # a Bautin point at nu = 0.
+    def field(t, x, p):
+        r2 = x[0] ** 2 + x[1] ** 2
+        a = p["mu"] + p["nu"] * r2 - r2 * r2
+        return jnp.array([a * x[0] - x[1], x[0] + a * x[1]])
+
+    return tj.Model("bautin", field, {"mu": 0.0, "nu": -1.0}, equilibrium=lambda p: jnp.zeros(2))
+
+
+def test_a_hopf_curve_and_its_bautin_point_in_the_normal_form():
+    m = _bautin_normal_form()
+    c = m.continue_hopf(m.params(), "mu", "nu", -1.0, 1.0, mu_lo=-0.5, mu_hi=0.7)
+    (b,) = c.bautin
+    assert abs(b.nu) < 1e-12 and abs(b.mu) < 1e-12 and b.omega == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(c.mu, 0.0, atol=1e-12)
+    np.testing.assert_allclose(c.l1, 2 * c.nu, rtol=1e-9, atol=1e-12)
+    assert c.stop == "left the ranges" and c.nu[0] == -1.0 and c.nu[-1] > 0.9
+    assert c.to_dataset().sizes["bautin"] == 1
+
+
+def test_the_notes_hopf_curve_is_lambda_crit_with_its_two_bautin_points():
+    # λ*(EA/m) at the Note's ρ_s C_D S/m against Eq. (21), and the Bautin points
+    # against brentq on l1 of the closed-form steady state at the closed-form λ*
+    # (tj.model_criticality): EA/m = 9.070330815369573 and 185.30614191029264 N/kg.
+    c = note.continue_hopf(note.params(), "lam", "ea_m", 1.0, 1000.0, mu_lo=1e-7, mu_hi=1e-2)
+    lam = np.asarray(tj.lambda_crit(tj.Params.paper(ea_m=jnp.asarray(c.nu))))
+    np.testing.assert_allclose(c.mu, lam, rtol=1e-12)
+    assert c.nu[0] == 1.0 and c.nu[-1] > 900.0
+    soft, stiff = sorted(b.nu for b in c.bautin)
+    assert soft == pytest.approx(9.070330815369573, rel=1e-9)
+    assert stiff == pytest.approx(185.30614191029264, rel=1e-9)
+    between = (c.nu > soft) & (c.nu < stiff)
+    assert np.all(c.l1[between] > 0) and np.all(c.l1[~between & (np.abs(c.nu / soft - 1) > 1e-6)
+                                                      & (np.abs(c.nu / stiff - 1) > 1e-6)] < 0)  # fmt: skip
+    assert float(tj.criticality(tj.Params.paper(), "lam", 1e-6, 1e-4).l1) > 0  # the Note's case, in between
+
+
+def test_hopf_curve_refusals():
+    m = _bautin_normal_form()
+    with pytest.raises(ValueError, match="no single Hopf point"):
+        m.continue_hopf(m.params(), "mu", "nu", -1.0, 1.0, mu_lo=0.2, mu_hi=0.7)
+    with pytest.raises(ValueError, match="two different"):
+        m.continue_hopf(m.params(), "mu", "mu", -1.0, 1.0, mu_lo=-0.5, mu_hi=0.7)
+    with pytest.raises(ValueError, match="not a parameter"):
+        m.continue_hopf(m.params(), "mu", "q", -1.0, 1.0, mu_lo=-0.5, mu_hi=0.7)
+    with pytest.raises(ValueError, match="at most 12 states"):
+        tj.models.beads(4).continue_hopf(None, "lam", "ea_m", 1.0, 100.0, mu_lo=1e-7, mu_hi=1e-3)

@@ -149,6 +149,9 @@ from ._model.model import ModelParams as ModelParams  # noqa: E402
 from ._continuation.equilibria import BranchPoint as BranchPoint  # noqa: E402
 from ._continuation.equilibria import EquilibriumBranch as EquilibriumBranch  # noqa: E402
 from ._continuation.equilibria import continue_equilibria as continue_equilibria  # noqa: E402
+from ._continuation.hopf_curve import BautinPoint as BautinPoint  # noqa: E402
+from ._continuation.hopf_curve import HopfCurve as HopfCurve  # noqa: E402
+from ._continuation.hopf_curve import continue_hopf as continue_hopf  # noqa: E402
 
 
 def __getattr__(name: str):

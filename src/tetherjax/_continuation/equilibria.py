@@ -184,20 +184,41 @@ class EquilibriumBranch:
 
 class _Scales(NamedTuple):
     x: jax.Array  # (n,) state scale
-    mu: jax.Array  # () parameter scale
+    mu: jax.Array  # (k,) scales of the k continued parameters
     rows: jax.Array  # (n,) residual row scale
 
 
-def _field(model: Model, name: str, p: ModelParams, z: jax.Array, s: _Scales) -> jax.Array:
-    """The scaled residual F(z) = f(s_x x̃, s_μ μ̃) / rows (n,)."""
+Spec = tuple
+"""What is continued, static: (parameter names, condition), the condition None for a
+branch of steady states (n equations in n + 1 unknowns) or "hopf" for a curve of Hopf
+points in two parameters (the steady state's equations and the Hopf test function
+Δ_{n-1} of the scaled characteristic polynomial, :mod:`tetherjax._stability.hurwitz`:
+n + 1 equations in n + 2 unknowns)."""
+
+
+def _params(spec: Spec, p: ModelParams, z: jax.Array, s: _Scales, n: int) -> ModelParams:
+    names, _ = spec
+    return p.replace(**{name: s.mu[i] * z[n + i] for i, name in enumerate(names)})
+
+
+def _field(model: Model, spec: Spec, p: ModelParams, z: jax.Array, s: _Scales) -> jax.Array:
+    """The scaled residual F(z): f(s_x x̃, s_μ μ̃) / rows (n,), and with the "hopf"
+    condition the Hopf test function of the Jacobian there (n + 1,)."""
     n = model.n_states
     x = s.x * z[:n]
-    q = p.replace(**{name: s.mu * z[n]})
-    return model.vector_field(0.0, x, q) / s.rows
+    q = _params(spec, p, z, s, n)
+    residual = model.vector_field(0.0, x, q) / s.rows
+    if spec[1] is None:
+        return residual
+    from .._spectrum.polynomial import _polynomial
+    from .._stability.hurwitz import boundary_tests
+
+    jac = jax.jacfwd(lambda y: model.vector_field(0.0, y, q))(x)
+    return jnp.concatenate([residual, boundary_tests(_polynomial(jac))[0][None]])
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _corrector(model: Model, name: str, p: ModelParams, z_pred: jax.Array, border: jax.Array, value: jax.Array, s: _Scales):
+def _corrector(model: Model, name: Spec, p: ModelParams, z_pred: jax.Array, border: jax.Array, value: jax.Array, s: _Scales):
     """Newton on [F(z); border·z − value] = 0 from z_pred (the arclength condition
     with border = τ and value = τ·z_pred, or μ fixed with border = e_μ).  Returns
     (z, converged, iterations)."""
@@ -225,27 +246,37 @@ def _corrector(model: Model, name: str, p: ModelParams, z_pred: jax.Array, borde
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _tangent(model: Model, name: str, p: ModelParams, z: jax.Array, previous: jax.Array, s: _Scales):
-    """The unit tangent τ: [F_z; previousᵀ] τ = e_{n+1}, normalised (so τ·previous > 0)."""
-    n = model.n_states
+def _tangent(model: Model, name: Spec, p: ModelParams, z: jax.Array, previous: jax.Array, s: _Scales):
+    """The unit tangent τ: [F_z; previousᵀ] τ = e_last, normalised (so τ·previous > 0)."""
     jac = jax.jacfwd(lambda y: _field(model, name, p, y, s))(z)
     bordered = jnp.concatenate([jac, previous[None, :]], axis=0)
-    rhs = jnp.zeros(n + 1).at[n].set(1.0)
+    rhs = jnp.zeros(z.shape[0]).at[-1].set(1.0)
     t = solve(bordered, rhs)
     return t / jnp.sqrt(jnp.sum(t * t))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _state_jacobian(model: Model, name: str, p: ModelParams, z: jax.Array, s: _Scales):
-    """(x, μ, ∂f/∂x) in the model's units at the scaled point z."""
+def _state_jacobian(model: Model, name: Spec, p: ModelParams, z: jax.Array, s: _Scales):
+    """(x, the continued parameters (k,), ∂f/∂x) in the model's units at the scaled
+    point z."""
     n = model.n_states
     x = s.x * z[:n]
-    mu = s.mu * z[n]
-    q = p.replace(**{name: mu})
-    return x, mu, jax.jacfwd(lambda y: model.vector_field(0.0, y, q))(x)
+    mus = s.mu * z[n : n + len(name[0])]
+    q = _params(name, p, z, s, n)
+    return x, mus, jax.jacfwd(lambda y: model.vector_field(0.0, y, q))(x)
 
 
-def _scales(model: Model, p: ModelParams, name: str, x0: np.ndarray, span: float) -> _Scales:
+def _corrected(model: Model, spec: Spec, p: ModelParams, s: _Scales, z_from, t_from, sigma):
+    """(z, τ, Newton iterations) of the point at arclength σ from z_from along t_from,
+    corrected onto the branch or curve; z and τ None where the corrector fails."""
+    zp = z_from + sigma * t_from
+    zz, good, k = _corrector(model, spec, p, zp, t_from, t_from @ zp, s)
+    if not bool(good):
+        return None, None, int(k)
+    return zz, _tangent(model, spec, p, zz, t_from, s), int(k)
+
+
+def _scales(model: Model, p: ModelParams, x0: np.ndarray, spans) -> _Scales:
     # One scale for every state component, the starting state's size: a component
     # that starts near zero (the Note's along-track offset at low drag) would
     # otherwise make its own growth the arclength and the steps tiny.
@@ -255,20 +286,22 @@ def _scales(model: Model, p: ModelParams, name: str, x0: np.ndarray, span: float
     jac = np.asarray(jax.jacfwd(lambda y: model.vector_field(0.0, y, p))(jnp.asarray(x0)))
     rows = np.sum(np.abs(jac) * sx[None, :], axis=1)
     rows = np.where(np.isfinite(rows) & (rows > 0), rows, 1.0)
-    return _Scales(jnp.asarray(sx), jnp.asarray(float(span)), jnp.asarray(rows))
+    return _Scales(jnp.asarray(sx), jnp.asarray(np.atleast_1d(np.asarray(spans, dtype=float))), jnp.asarray(rows))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _hopf_l1(model: Model, name: str, p: ModelParams, x: jax.Array, mu: jax.Array) -> jax.Array:
+def _hopf_l1(model: Model, names: tuple, p: ModelParams, x: jax.Array, mus: jax.Array) -> jax.Array:
     from .._criticality.lyapunov import hopf_coefficients
 
-    q = p.replace(**{name: mu})
+    q = p.replace(**{name: mus[i] for i, name in enumerate(names)})
     return hopf_coefficients(lambda y: model.vector_field(0.0, y, q), x).l1
 
 
-def _l1(model: Model, name: str, p: ModelParams, x: np.ndarray, mu: float) -> float:
-    """l1 at the Hopf point (x, μ) of the branch (NaN where the pair is not simple)."""
-    return float(_hopf_l1(model, name, p, jnp.asarray(x), jnp.asarray(mu)))
+def _l1(model: Model, names, p: ModelParams, x: np.ndarray, mus) -> float:
+    """l1 at the Hopf point x with the continued parameters at ``mus`` (NaN where the
+    pair is not simple)."""
+    names = (names,) if isinstance(names, str) else tuple(names)
+    return float(_hopf_l1(model, names, p, jnp.asarray(x), jnp.atleast_1d(jnp.asarray(mus, dtype=jnp.float64))))
 
 
 def _ordered(w: np.ndarray) -> np.ndarray:
@@ -397,29 +430,25 @@ def continue_equilibria(
     else:
         x0 = np.asarray(start, dtype=float).reshape(model.n_states)
     span = hi - lo
-    s = _scales(model, q, name, x0, span)
+    s = _scales(model, q, x0, span)
+    spec = ((name,), None)
     n = model.n_states
     z = jnp.asarray(np.concatenate([x0 / np.asarray(s.x), [lo / span]]))
     e_mu = jnp.zeros(n + 1).at[n].set(1.0)
     # Polish the start on the branch (μ fixed at lo).
-    z, ok, _ = _corrector(model, name, q, z, e_mu, jnp.asarray(lo / span), s)
+    z, ok, _ = _corrector(model, spec, q, z, e_mu, jnp.asarray(lo / span), s)
     if not bool(ok):
         raise ValueError(f"the start at {name} = {lo:g} is not a steady state that Newton can polish")
-    t = _tangent(model, name, q, z, e_mu, s)
+    t = _tangent(model, spec, q, z, e_mu, s)
 
     def point(zz):
-        x, mu, jac = jax.device_get(_state_jacobian(model, name, q, zz, s))
+        x, mus, jac = jax.device_get(_state_jacobian(model, spec, q, zz, s))
+        mu = float(mus[0])
         w = np.linalg.eigvals(np.asarray(jac))
         return np.asarray(x), float(mu), _ordered(w)
 
     def corrected(z_from, t_from, sigma):
-        """(z, τ, Newton iterations) of the branch point at arclength σ from z_from
-        along t_from; z and τ None where the corrector fails."""
-        zp = z_from + sigma * t_from
-        zz, good, k = _corrector(model, name, q, zp, t_from, t_from @ zp, s)
-        if not bool(good):
-            return None, None, int(k)
-        return zz, _tangent(model, name, q, zz, t_from, s), int(k)
+        return _corrected(model, spec, q, s, z_from, t_from, sigma)
 
     arcs = [0.0]
     x, mu, w = point(z)
@@ -506,7 +535,7 @@ def continue_equilibria(
         if not (lo <= mu_new <= hi):
             # The point where the branch leaves the range: μ fixed at the bound.
             bound = hi if mu_new > hi else lo
-            zb, good, _ = _corrector(model, name, q, z_new, e_mu, jnp.asarray(bound / span), s)
+            zb, good, _ = _corrector(model, spec, q, z_new, e_mu, jnp.asarray(bound / span), s)
             if bool(good) and float(jnp.max(jnp.abs(zb - z))) <= 2.0 * h:
                 xb, mub, wb = point(zb)
                 arcs.append(arc - h + float(jnp.sqrt(jnp.sum((zb - z) ** 2))))

@@ -288,6 +288,16 @@ class Model:
         return continue_equilibria(self, p, name, lo, hi, **kw)
 
 
+    def continue_hopf(self, p: ModelParams, mu: str, nu: str, nu_lo: float, nu_hi: float, **kw: Any):
+        """The curve of Hopf points in (``mu``, ``nu``) from the Hopf point in ``mu`` at
+        ``nu = nu_lo``, with l1 along it and its Bautin points; see
+        :func:`tetherjax._continuation.hopf_curve.continue_hopf` (``mu_lo=``,
+        ``mu_hi=`` are required)."""
+        from .._continuation.hopf_curve import continue_hopf
+
+        return continue_hopf(self, p, mu, nu, nu_lo, nu_hi, **kw)
+
+
 KERNELS = ("is_stable", "growth_rate", "eigenvalues")
 """The batch kernels a model may declare in closed form (``Model(kernels=...)``)."""
 
