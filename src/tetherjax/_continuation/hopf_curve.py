@@ -168,6 +168,19 @@ def continue_hopf(
     Raises:
         ValueError: bad names or ranges, more than 12 states, or no Hopf point in
             [mu_lo, mu_hi] at ``nu_lo``.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> import tetherjax as tj
+        >>> def field(t, x, p):     # Hopf points where mu = nu**2 (Re λ = mu - nu**2), l1 = -2
+        ...     r2 = x[0] ** 2 + x[1] ** 2
+        ...     a = p["mu"] - p["nu"] ** 2 - r2
+        ...     return jnp.array([a * x[0] - x[1], x[0] + a * x[1]])
+        ...
+        >>> m = tj.Model("parabola", field, {"mu": 0.0, "nu": 0.0}, equilibrium=lambda p: jnp.zeros(2))
+        >>> c = tj.continue_hopf(m, None, "mu", "nu", -1.0, 1.0, mu_lo=-0.5, mu_hi=2.0)
+        >>> print(bool(abs(c.mu - c.nu ** 2).max() < 1e-12), f"{c.l1.min():.3f} {c.l1.max():.3f}", c.bautin)
+        True -2.000 -2.000 ()
     """
     from .._boundary.model_search import BoundaryKind
     from .._spectrum.polynomial import POLYNOMIAL_N
