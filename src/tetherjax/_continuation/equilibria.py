@@ -276,6 +276,25 @@ def _corrected(model: Model, spec: Spec, p: ModelParams, s: _Scales, z_from, t_f
     return zz, _tangent(model, spec, p, zz, t_from, s), int(k)
 
 
+def _locate(model: Model, spec: Spec, p: ModelParams, s: _Scales, z0, t0, h: float, g, ga: float, gb: float,
+            nudges=(0.0,)):  # fmt: skip
+    """(σ, z) of the zero of g(z, τ) on the step of length h from z0 along t0 (ga, gb
+    its values at the step's ends), by the Illinois method on σ, each trial corrected
+    onto the branch or curve; z None where the corrector fails at σ (and at each of
+    σ + nudge·h)."""
+
+    def g_of(sigma):
+        zz, tt, _ = _corrected(model, spec, p, s, z0, t0, sigma)
+        return math.nan if zz is None else g(zz, tt)
+
+    sigma = _illinois(g_of, 0.0, h, ga, gb, LOCATE_RTOL * h)
+    for nudge in nudges:
+        zz = _corrected(model, spec, p, s, z0, t0, sigma + nudge * h)[0]
+        if zz is not None:
+            break
+    return sigma, zz
+
+
 def _scales(model: Model, p: ModelParams, x0: np.ndarray, spans) -> _Scales:
     # One scale for every state component, the starting state's size: a component
     # that starts near zero (the Note's along-track offset at low drag) would
@@ -325,13 +344,15 @@ def _critical_real(w: np.ndarray, scale: float) -> float:
     return float(r[np.argmin(np.abs(r))])
 
 
-def _critical_real_part(w: np.ndarray, scale: float) -> float:
-    """Re λ of the complex eigenvalue nearest the imaginary axis."""
+def _critical_pair(w: np.ndarray, scale: float) -> tuple[float, float]:
+    """(Re λ, |Im λ|) of the complex eigenvalue nearest the imaginary axis; NaN where
+    there is none."""
     complex_ = np.abs(w.imag) > 1e-9 * scale
     if not complex_.any():
-        return float("nan")
+        return math.nan, math.nan
     c = w[complex_]
-    return float(c.real[np.argmin(np.abs(c.real))])
+    k = int(np.argmin(np.abs(c.real)))
+    return float(c.real[k]), float(abs(c.imag[k]))
 
 
 def _illinois(fn, a: float, b: float, fa: float, fb: float, tol: float, steps: int = 80) -> float:
@@ -476,15 +497,11 @@ def continue_equilibria(
         # Special points in this step, located and stored on the branch in order
         # before the step's end point (so that stability changes exactly there).
         special: list = []
+        def locate(g, ga, gb, nudges=(0.0,)):
+            return _locate(model, spec, q, s, z, t, h, g, ga, gb, nudges)
+
         if np.sign(float(t[n])) != np.sign(float(t_new[n])) and float(t[n]) != 0.0:
-            z0, t0 = z, t
-
-            def t_mu(sigma):
-                tt = corrected(z0, t0, sigma)[1]
-                return float("nan") if tt is None else float(tt[n])
-
-            sigma = _illinois(t_mu, 0.0, h, float(t[n]), float(t_new[n]), LOCATE_RTOL * h)
-            zz = corrected(z0, t0, sigma)[0]
+            sigma, zz = locate(lambda zz, tt: float(tt[n]), float(t[n]), float(t_new[n]))
             if zz is not None:
                 xf, muf, wf = point(zz)
                 folds.append(BranchPoint(muf, xf, "fold", float("nan"), float("nan")))
@@ -493,39 +510,21 @@ def continue_equilibria(
         if not turned and _real_unstable(w, radius) != _real_unstable(w_new, radius):
             ra, rb = _critical_real(w, radius), _critical_real(w_new, radius)
             if math.isfinite(ra) and math.isfinite(rb) and ra * rb <= 0:
-                z0, t0 = z, t
-
-                def real_root(sigma):
-                    zz = corrected(z0, t0, sigma)[0]
-                    return float("nan") if zz is None else _critical_real(point(zz)[2], radius)
-
-                sigma = _illinois(real_root, 0.0, h, ra, rb, LOCATE_RTOL * h)
                 # The bordered Jacobian is singular at a branch point itself (F_x and
                 # F_μ both have the null direction): correct just beside it.
-                for nudge in (0.0, 1e-12, -1e-12, 1e-9, -1e-9):
-                    zz = corrected(z0, t0, sigma + nudge * h)[0]
-                    if zz is not None:
-                        break
+                sigma, zz = locate(lambda zz, tt: _critical_real(point(zz)[2], radius), ra, rb,
+                                   nudges=(0.0, 1e-12, -1e-12, 1e-9, -1e-9))  # fmt: skip
                 if zz is not None:
                     xr, mur, wr = point(zz)
                     branches.append(BranchPoint(mur, xr, "branch", float("nan"), float("nan")))
                     special.append((sigma, xr, mur, wr))
         if _complex_unstable(w, radius) != _complex_unstable(w_new, radius):
-            ra, rb = _critical_real_part(w, radius), _critical_real_part(w_new, radius)
+            ra, rb = _critical_pair(w, radius)[0], _critical_pair(w_new, radius)[0]
             if math.isfinite(ra) and math.isfinite(rb) and ra * rb <= 0:
-                z0, t0 = z, t
-
-                def re(sigma):
-                    zz = corrected(z0, t0, sigma)[0]
-                    return float("nan") if zz is None else _critical_real_part(point(zz)[2], radius)
-
-                sigma = _illinois(re, 0.0, h, ra, rb, LOCATE_RTOL * h)
-                zz = corrected(z0, t0, sigma)[0]
+                sigma, zz = locate(lambda zz, tt: _critical_pair(point(zz)[2], radius)[0], ra, rb)
                 if zz is not None:
                     xh, muh, wh = point(zz)
-                    complex_ = np.abs(wh.imag) > 1e-9 * radius
-                    c = wh[complex_]
-                    omega = float(np.abs(c.imag[np.argmin(np.abs(c.real))]))
+                    omega = _critical_pair(wh, radius)[1]
                     hopfs.append(BranchPoint(muh, xh, "hopf", omega, _l1(model, name, q, xh, muh)))
                     special.append((sigma, xh, muh, wh))
         for sigma, xs_, mus_, ws_ in sorted(special, key=lambda item: item[0]):

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model.parameters import ModelParams
-from .equilibria import LOCATE_RTOL, MAX_TURN, _corrected, _corrector, _illinois, _l1, _scales, _state_jacobian, _tangent
+from .equilibria import MAX_TURN, _corrected, _corrector, _critical_pair, _l1, _locate, _scales, _state_jacobian, _tangent
 
 if TYPE_CHECKING:  # pragma: no cover
     from .._model.model import Model
@@ -122,17 +122,6 @@ class HopfCurve:
             },
             attrs={"model": self.model, "stop": self.stop, "method": "tetherjax._continuation.hopf_curve"},
         )
-
-
-def _pair(w: np.ndarray, scale: float) -> tuple[float, float]:
-    """(|Re|, ω) of the complex eigenvalue nearest the imaginary axis; (inf, nan) if
-    there is none."""
-    complex_ = np.abs(w.imag) > 1e-9 * scale
-    if not complex_.any():
-        return math.inf, math.nan
-    c = w[complex_]
-    k = int(np.argmin(np.abs(c.real)))
-    return float(abs(c.real[k])), float(abs(c.imag[k]))
 
 
 def continue_hopf(
@@ -229,7 +218,7 @@ def continue_hopf(
 
     x, a, c, w = point(z)
     scale = max(float(np.max(np.abs(w))), 1e-300)
-    rows = [(a, c, x, _pair(w, scale)[1], l1_at(x, a, c), 0.0)]
+    rows = [(a, c, x, _critical_pair(w, scale)[1], l1_at(x, a, c), 0.0)]
     bautin: list[BautinPoint] = []
     h, stop = step, "max_steps"
     while len(rows) < max_steps:
@@ -245,28 +234,23 @@ def continue_hopf(
                 break
             continue
         x, a, c, w = point(z_new)
-        re, omega = _pair(w, scale)
-        if not (re <= 1e-6 * scale):
+        re, omega = _critical_pair(w, scale)
+        if not (abs(re) <= 1e-6 * scale):  # no complex pair (NaN) or none on the axis
             stop = "neutral saddle"
             break
         l1 = l1_at(x, a, c)
         arc = rows[-1][5] + h
         previous = rows[-1][4]
         if math.isfinite(previous) and math.isfinite(l1) and previous * l1 < 0:
-            z0, t0 = z, t
 
-            def l1_of(sigma):
-                zz = corrected(z0, t0, sigma)[0]
-                if zz is None:
-                    return math.nan
+            def l1_of(zz, _):
                 xs, aa, cc, _ = point(zz)
                 return l1_at(xs, aa, cc)
 
-            sigma = _illinois(l1_of, 0.0, h, previous, l1, LOCATE_RTOL * h)
-            zz = corrected(z0, t0, sigma)[0]
+            zz = _locate(model, spec, q, s, z, t, h, l1_of, previous, l1)[1]
             if zz is not None:
                 xb, ab, cb, wb = point(zz)
-                bautin.append(BautinPoint(ab, cb, xb, _pair(wb, scale)[1]))
+                bautin.append(BautinPoint(ab, cb, xb, _critical_pair(wb, scale)[1]))
         inside = ranges["mu"][0] <= a <= ranges["mu"][1] and ranges["nu"][0] <= c <= ranges["nu"][1]
         if not inside:
             stop = "left the ranges"

@@ -149,20 +149,26 @@ def _bordered(m: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
     return solve(jnp.concatenate([top, bottom], axis=0), rhs)[:n]
 
 
+def _safe_matrix_np(n: int) -> np.ndarray:
+    """A harmless matrix with a simple Hopf pair ±i and eigenvalues −2, −3, ... (the
+    double-where stand-in for non-finite input; for n = 1, [[0]])."""
+    a = -np.diag(np.arange(n, dtype=np.float64))
+    a[0, 0] = 0.0
+    if n >= 2:
+        a[0, 1], a[1, 0], a[1, 1] = -1.0, 1.0, 0.0
+    return a
+
+
 def _safe_matrix(n: int) -> jax.Array:
-    """A harmless matrix with a simple Hopf pair ±i and eigenvalues −1, −2, ... (the
-    double-where stand-in for non-finite input)."""
-    m = -jnp.diag(jnp.arange(n, dtype=jnp.float64))
-    return m.at[0, 1].set(-1.0).at[1, 0].set(1.0).at[0, 0].set(0.0).at[1, 1].set(0.0)
+    """:func:`_safe_matrix_np` as a JAX constant."""
+    return jnp.asarray(_safe_matrix_np(n))
 
 
 @functools.cache
 def _stand_in_pair(n: int) -> tuple[complex, np.ndarray, np.ndarray]:
     """(λ, q̃, p̃) of :func:`critical_pair` for :func:`_safe_matrix`, computed once by
     NumPy (a constant: in the program it was a second eigen-decomposition to compile)."""
-    a = -np.diag(np.arange(n, dtype=np.float64))  # _safe_matrix(n), in NumPy
-    if n >= 2:
-        a[0, 1], a[1, 0], a[0, 0], a[1, 1] = -1.0, 1.0, 0.0, 0.0
+    a = _safe_matrix_np(n)
     w, v = np.linalg.eig(a)
     k = int(np.argmax(w.imag))
     wl, ul = np.linalg.eig(a.T)  # aᵀ u = λ u: uᵀ a = λ uᵀ
